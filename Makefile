@@ -1,0 +1,53 @@
+# Two commands for a newcomer: `make run` (install + the paper's Sim 4) and
+# `make test` (install + lint + tests). Everything lives in .venv.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+PKGS := src/jem_msgs_py src/jem_dynamics_sim src/jem_controller
+PKG_META := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+PYTEST_ARGS ?=
+
+.PHONY: install run test lint format bench lock clean
+
+install: $(STAMP)
+
+# Rebuilt only when the requirements, pins or package metadata change.
+$(STAMP): requirements.txt requirements-dev.txt constraints.txt $(PKG_META)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt pip setuptools wheel
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -r requirements.txt -r requirements-dev.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
+	touch $(STAMP)
+
+run: install
+	$(BIN)/jem_sim run params/scenarios/sim4_auto.yaml --out bags/sim4_auto
+
+test: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: install
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: install
+	$(BIN)/python bench/run_all.py
+
+# Re-resolve the newest versions and rewrite the pins (a deliberate act).
+lock:
+	rm -rf .lockvenv && $(PYTHON) -m venv .lockvenv
+	.lockvenv/bin/pip install --quiet -r requirements.txt -r requirements-dev.txt pytest-timeout
+	{ echo "# Every distribution the venv holds, pinned: two installs a month apart get the same set."; \
+	  echo "# Regenerate with: make lock"; \
+	  .lockvenv/bin/pip freeze --all | grep -v '_' | grep -vE '^(rclpy|rcutils)=='; } > constraints.txt
+	rm -rf .lockvenv
+
+clean:
+	rm -rf $(VENV) build *.egg-info src/*/*.egg-info src/*/build

@@ -1,0 +1,182 @@
+<?xml version="1.0"?>
+<!-- JEM-RMS (joints j1-j6) carrying the Small Fine Arm (j7-j12). Every per-link number is an
+     estimate built from public whole-arm totals; docs/model.md gives the basis of each.
+     Frames at q = 0 are parallel to the base: x along the outstretched arm, z the mounting-
+     surface normal (shoulder-yaw axis). Pitch axes point along -y (elbow-up at the paper's q0). -->
+<robot name="jem_rms_sfa">
+  <link name="base_link"/>
+  <joint name="j1" type="revolute">
+    <parent link="base_link"/>
+    <child link="link1"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-3.141593" upper="3.141593" effort="1570" velocity="0.08"/>
+  </joint>
+  <link name="link1">
+    <inertial>
+      <origin xyz="0 0 0.175" rpy="0 0 0"/>
+      <mass value="150"/>
+      <inertia ixx="3.88" ixy="0" ixz="0" iyy="3.88" iyz="0" izz="4.69"/>
+    </inertial>
+  </link>
+  <joint name="j2" type="revolute">
+    <parent link="link1"/>
+    <child link="link2"/>
+    <origin xyz="0 0 0.35" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="1570" velocity="0.08"/>
+  </joint>
+  <link name="link2">
+    <inertial>
+      <origin xyz="2.05 0 0" rpy="0 0 0"/>
+      <mass value="190"/>
+      <inertia ixx="3.08" ixy="0" ixz="0" iyy="267.7" iyz="0" izz="267.7"/>
+    </inertial>
+  </link>
+  <joint name="j3" type="revolute">
+    <parent link="link2"/>
+    <child link="link3"/>
+    <origin xyz="4.1 0 0" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="1074" velocity="0.08"/>
+  </joint>
+  <link name="link3">
+    <inertial>
+      <origin xyz="2.1 0 0" rpy="0 0 0"/>
+      <mass value="170"/>
+      <inertia ixx="2.75" ixy="0" ixz="0" iyy="251.3" iyz="0" izz="251.3"/>
+    </inertial>
+  </link>
+  <joint name="j4" type="revolute">
+    <parent link="link3"/>
+    <child link="link4"/>
+    <origin xyz="4.2 0 0" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="470" velocity="0.08"/>
+  </joint>
+  <link name="link4">
+    <inertial>
+      <origin xyz="0.175 0 0" rpy="0 0 0"/>
+      <mass value="60"/>
+      <inertia ixx="1.2" ixy="0" ixz="0" iyy="1.21" iyz="0" izz="1.21"/>
+    </inertial>
+  </link>
+  <joint name="j5" type="revolute">
+    <parent link="link4"/>
+    <child link="link5"/>
+    <origin xyz="0.35 0 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-3.141593" upper="3.141593" effort="470" velocity="0.08"/>
+  </joint>
+  <link name="link5">
+    <inertial>
+      <origin xyz="0.225 0 0" rpy="0 0 0"/>
+      <mass value="60"/>
+      <inertia ixx="1.2" ixy="0" ixz="0" iyy="1.61" iyz="0" izz="1.61"/>
+    </inertial>
+  </link>
+  <joint name="j6" type="revolute">
+    <parent link="link5"/>
+    <child link="link6"/>
+    <origin xyz="0.45 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-7.801622" upper="7.801622" effort="470" velocity="0.08"/>
+  </joint>
+  <link name="link6">
+    <inertial>
+      <origin xyz="0.44 0 0.02" rpy="0 0 0"/>
+      <mass value="180"/>
+      <inertia ixx="4.36" ixy="0" ixz="0" iyy="10.6" iyz="0" izz="10.6"/>
+    </inertial>
+  </link>
+  <joint name="j7" type="revolute">
+    <parent link="link6"/>
+    <child link="link7"/>
+    <origin xyz="0.75 0 0.1" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="link7">
+    <inertial>
+      <origin xyz="0.075 0 0" rpy="0 0 0"/>
+      <mass value="30"/>
+      <inertia ixx="0.15" ixy="0" ixz="0" iyy="0.131" iyz="0" izz="0.131"/>
+    </inertial>
+  </link>
+  <joint name="j8" type="revolute">
+    <parent link="link7"/>
+    <child link="link8"/>
+    <origin xyz="0.15 0 0" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="link8">
+    <inertial>
+      <origin xyz="0.275 0 0" rpy="0 0 0"/>
+      <mass value="35"/>
+      <inertia ixx="0.112" ixy="0" ixz="0" iyy="0.938" iyz="0" izz="0.938"/>
+    </inertial>
+  </link>
+  <joint name="j9" type="revolute">
+    <parent link="link8"/>
+    <child link="link9"/>
+    <origin xyz="0.55 0 0" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="link9">
+    <inertial>
+      <origin xyz="0.275 0 0" rpy="0 0 0"/>
+      <mass value="30"/>
+      <inertia ixx="0.096" ixy="0" ixz="0" iyy="0.804" iyz="0" izz="0.804"/>
+    </inertial>
+  </link>
+  <joint name="j10" type="revolute">
+    <parent link="link9"/>
+    <child link="link10"/>
+    <origin xyz="0.55 0 0" rpy="0 0 0"/>
+    <axis xyz="0 -1 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="link10">
+    <inertial>
+      <origin xyz="0.06 0 0" rpy="0 0 0"/>
+      <mass value="20"/>
+      <inertia ixx="0.064" ixy="0" ixz="0" iyy="0.056" iyz="0" izz="0.056"/>
+    </inertial>
+  </link>
+  <joint name="j11" type="revolute">
+    <parent link="link10"/>
+    <child link="link11"/>
+    <origin xyz="0.12 0 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="link11">
+    <inertial>
+      <origin xyz="0.06 0 0" rpy="0 0 0"/>
+      <mass value="15"/>
+      <inertia ixx="0.048" ixy="0" ixz="0" iyy="0.042" iyz="0" izz="0.042"/>
+    </inertial>
+  </link>
+  <joint name="j12" type="revolute">
+    <parent link="link11"/>
+    <child link="link12"/>
+    <origin xyz="0.12 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
+  </joint>
+  <link name="link12">
+    <inertial>
+      <origin xyz="0.125 0 0" rpy="0 0 0"/>
+      <mass value="30"/>
+      <inertia ixx="0.15" ixy="0" ixz="0" iyy="0.231" iyz="0" izz="0.231"/>
+    </inertial>
+  </link>
+  <joint name="tool_joint" type="fixed">
+    <parent link="link12"/>
+    <child link="tool"/>
+    <origin xyz="0.25 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="tool"/>
+</robot>

@@ -1,0 +1,1 @@
+"""Wire contract of the JEM-RMS/SFA suite: topics, QoS, conversions, params, bag tools."""

@@ -1,0 +1,42 @@
+"""Topic names of the wire contract (DESIGN.md section 4).
+
+Names without a leading slash resolve in the node's namespace, which defaults to
+``/jem`` and can be changed with ``--ros-args -r __ns:=/other``; ``/clock`` and
+``/diagnostics`` are global by ROS convention. Every name is remappable.
+"""
+
+from __future__ import annotations
+
+DEFAULT_NAMESPACE = "/jem"
+
+JOINT_STATES = "joint_states"  # sensor_msgs/JointState, output-side encoders j1..j12
+MOTOR_STATES = "motor_states"  # sensor_msgs/JointState, motor-side resolvers j1..j12
+EFFORT_COMMAND = "effort_command"  # sensor_msgs/JointState, effort of j4..j12 [N m]
+EE_POSE = "controller/ee_pose"  # geometry_msgs/PoseStamped, measured, inertial frame
+EE_POSE_DESIRED = "controller/ee_pose_desired"  # geometry_msgs/PoseStamped, on the path
+MOMENTUM = "controller/momentum"  # geometry_msgs/Vector3Stamped, mini-arm linear momentum
+STATUS = "controller/status"  # std_msgs/Float64MultiArray, layout in jem_msgs_py.status
+MODE = "controller/mode"  # std_msgs/String, active law, on change
+CLOCK = "/clock"  # rosgraph_msgs/Clock, sim time (lockstep)
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+
+# Node names: also the top-level keys of the params YAML files.
+PLANT_NODE = "jem_plant"
+CONTROLLER_NODE = "jem_controller"
+RECORDER_NODE = "jem_recorder"
+REPLAY_NODE = "jem_replay"
+HIL_BRIDGE_NODE = "jem_hil_bridge"
+
+# Frame ids stamped on the messages.
+BASE_FRAME = "jem_base"  # inertial frame, fixed to the JEM mounting surface
+
+JOINT_NAMES: tuple[str, ...] = tuple(f"j{i}" for i in range(1, 13))
+PASSIVE_JOINT_NAMES: tuple[str, ...] = JOINT_NAMES[:3]
+ACTIVE_JOINT_NAMES: tuple[str, ...] = JOINT_NAMES[3:]
+
+
+def resolve(name: str, namespace: str = DEFAULT_NAMESPACE) -> str:
+    """Fully qualified name of ``name`` in ``namespace`` (as rcl resolves it)."""
+    if name.startswith("/"):
+        return name
+    return namespace.rstrip("/") + "/" + name
