@@ -15,7 +15,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-STREAM_DEPTH = 100  # messages; 0.1 s of a 1 kHz stream
+STREAM_DEPTH = 1000  # messages; 1 s of a 1 kHz stream, so a busy recorder loses nothing
 
 
 def stream_qos(reliable: bool = True, depth: int = STREAM_DEPTH) -> QoSProfile:
