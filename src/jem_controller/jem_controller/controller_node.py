@@ -1,0 +1,358 @@
+"""``jem_controller``: the ROS 2 adapter around :class:`jem_controller.controller.Controller`.
+
+Inputs: ``/jem/joint_states`` (output-side encoders) and ``/jem/motor_states``
+(motor-side resolvers). Each joint state k is paired with the motor state of the
+same stamp (``use_motor_states``), then answered with one call of
+``Controller.step(t_k, q, v, q_motor)``, t_k = stamp_k - stamp_0 [s] (sim time in
+lockstep), and these messages, all stamped t_k:
+
+- ``/jem/effort_command`` (JointState j4..j12, effort only [N m]);
+- ``/jem/controller/ee_pose``, ``ee_pose_desired`` (PoseStamped, frame ``jem_base``);
+- ``/jem/controller/momentum`` (Vector3Stamped, mini-arm linear momentum [kg m/s]);
+- ``/jem/controller/status`` (Float64MultiArray, layout in ``jem_msgs_py.status``);
+- ``/jem/controller/mode`` (String, latched) when the law changes; every switch is logged.
+
+Failure handling:
+
+- An invalid state message (wrong names, NaN, ...) is rejected, counted and
+  never used; a WARN names the reason (first one, then every 100th).
+- **Stale state**: no joint state for ``state_timeout_ms`` of wall time after the
+  first one -> the node stops commanding, i.e. it publishes *no* effort (a
+  made-up zero effort would claim to answer a state it never saw, and an
+  actuated arm under zero torque is not a safe state either: the plant's or
+  the hardware bridge's own safe state governs). It logs a WARN and publishes a
+  WARN on ``/diagnostics``; commanding resumes with the next valid state.
+- **Divergence** (``ControlOutput.diverged``): the last status (DIVERGED = 1) and
+  an ERROR on ``/diagnostics`` with the sim time and the reason are published,
+  no effort; the node logs the ERROR and exits with :data:`EXIT_DIVERGED` (3),
+  so a runner or launch file knows the run ended by divergence.
+
+Exit codes: 0 stopped by SIGINT/SIGTERM, 2 bad parameters, 3 divergence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from jem_controller.controller_params import SPECS, build_config
+from jem_msgs_py import qos, status, topics
+from jem_msgs_py.convert import (
+    ConversionError,
+    joint_state_arrays,
+    make_joint_state,
+    make_pose_stamped,
+    make_status,
+    make_vector3_stamped,
+    ns_to_stamp,
+    stamp_to_ns,
+)
+from jem_msgs_py.params import declare_parameters, node_main
+
+EXIT_DIVERGED = 3
+DESCRIPTION = (
+    "JEM-RMS/SFA path-tracking controller: rmc (25), vsc (28) and mcc (18) with vsc <-> mcc "
+    "switching; answers each /jem/joint_states with /jem/effort_command (exit 3 on divergence)."
+)
+PENDING_LIMIT = 64  # unpaired states kept while waiting for their partner
+
+
+def step_time_s(stamp_ns: int, first_ns: int) -> float:
+    """t_k [s] of the state stamped ``stamp_ns`` (the offline runner uses the same expression)."""
+    return (stamp_ns - first_ns) * 1e-9
+
+
+def output_messages(stamp_ns: int, out: Any) -> list[tuple[str, Any]]:
+    """Messages that answer the state stamped ``stamp_ns`` (relative topic names, in order).
+
+    Shared by the node and the offline runner, so both record the same bytes.
+    The effort is left out when the step diverged: a divergent torque is never commanded.
+    """
+    stamp = ns_to_stamp(stamp_ns)
+    msgs: list[tuple[str, Any]] = []
+    if out.diverged is None:
+        msgs.append(
+            (
+                topics.EFFORT_COMMAND,
+                make_joint_state(stamp, topics.ACTIVE_JOINT_NAMES, effort=out.tau),
+            )
+        )
+    msgs += [
+        (
+            topics.EE_POSE,
+            make_pose_stamped(stamp, topics.BASE_FRAME, out.ee_position, out.ee_quaternion_xyzw),
+        ),
+        (
+            topics.EE_POSE_DESIRED,
+            make_pose_stamped(
+                stamp, topics.BASE_FRAME, out.ee_position_desired, out.ee_quaternion_desired_xyzw
+            ),
+        ),
+        (topics.MOMENTUM, make_vector3_stamped(stamp, topics.BASE_FRAME, out.momentum)),
+    ]
+    values = np.array(out.status, dtype=np.float64)
+    if out.diverged is not None:
+        values[status.DIVERGED] = 1.0
+    msgs.append((topics.STATUS, make_status(values)))
+    return msgs
+
+
+def diagnostic(stamp_ns: int, level: int, message: str, values: dict[str, str]) -> DiagnosticArray:
+    """One ``DiagnosticStatus`` of the controller (name ``jem_controller``)."""
+    arr = DiagnosticArray()
+    arr.header.stamp = ns_to_stamp(stamp_ns)
+    arr.status = [
+        DiagnosticStatus(
+            level=bytes([level]),
+            name=topics.CONTROLLER_NODE,
+            message=message,
+            hardware_id="",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+    ]
+    return arr
+
+
+def mode_name(mode: status.Mode) -> str:
+    return status.MODE_NAMES[status.Mode(int(mode))]
+
+
+class ControllerNode:
+    """Node ``jem_controller`` (composition: the rclpy node is ``self.node``)."""
+
+    def __init__(self) -> None:
+        from rclpy.node import Node
+
+        from jem_dynamics_sim.model import load_model
+
+        self.node = Node(topics.CONTROLLER_NODE, namespace=topics.DEFAULT_NAMESPACE)
+        self.values = declare_parameters(self.node, SPECS)
+        self.config = build_config(self.values)
+        self.model = load_model(self.values["urdf_path"] or None)
+        self.log = self.node.get_logger()
+        n = self.node
+        out_qos = qos.CONTROLLER_OUTPUT_QOS
+        self.pub = {
+            topics.EFFORT_COMMAND: n.create_publisher(
+                JointState, topics.EFFORT_COMMAND, qos.COMMAND_QOS
+            ),
+            topics.EE_POSE: n.create_publisher(PoseStamped, topics.EE_POSE, out_qos),
+            topics.EE_POSE_DESIRED: n.create_publisher(
+                PoseStamped, topics.EE_POSE_DESIRED, out_qos
+            ),
+            topics.MOMENTUM: n.create_publisher(Vector3Stamped, topics.MOMENTUM, out_qos),
+            topics.STATUS: n.create_publisher(Float64MultiArray, topics.STATUS, out_qos),
+        }
+        self.mode_pub = n.create_publisher(String, topics.MODE, qos.MODE_QOS)
+        self.diag_pub = n.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+        n.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.STATE_QOS)
+        self.use_motor = bool(self.values["use_motor_states"])
+        if self.use_motor:
+            n.create_subscription(
+                JointState, topics.MOTOR_STATES, self._on_motor_state, qos.STATE_QOS
+            )
+        self.timeout_s = self.values["state_timeout_ms"] * 1e-3
+        n.create_timer(min(self.timeout_s / 4.0, 0.25), self._check_stale)
+        n.create_timer(1.0, self._publish_health)
+
+        self.controller: Any = None
+        self.first_ns: int | None = None
+        self.last_ns: int | None = None
+        self.mode: status.Mode | None = None
+        self.states: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self.motors: OrderedDict[int, np.ndarray] = OrderedDict()
+        self.rejected = 0
+        self.answered = 0
+        self.last_state_wall: float | None = None
+        self.stale = False
+        self.exit_code: int | None = None
+        self.log.info(
+            f"law {self.config.law}, path {self.config.path.length_m:g} m in "
+            f"{self.config.path.duration_s:g} s, switching {self.config.switching.mode}; "
+            f"waiting for {self.node.resolve_topic_name(topics.JOINT_STATES)}"
+        )
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _reject(self, topic: str, exc: ConversionError) -> None:
+        self.rejected += 1
+        if self.rejected == 1 or self.rejected % 100 == 0:
+            self.log.warn(f"rejected {topic} message ({exc.reason}: {exc}); {self.rejected} so far")
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        if self.exit_code is not None:
+            return
+        try:
+            q, v, _ = joint_state_arrays(msg, topics.JOINT_NAMES, allow_missing_effort=True)
+        except ConversionError as exc:
+            self._reject(topics.JOINT_STATES, exc)
+            return
+        if v is None:
+            self._reject(topics.JOINT_STATES, ConversionError("missing", "no velocity"))
+            return
+        self.last_state_wall = time.monotonic()
+        if self.stale:
+            self.stale = False
+            self.log.info("joint states resumed; commanding again")
+        stamp = stamp_to_ns(msg.header.stamp)
+        self.states[stamp] = (q, v)
+        self._drain()
+
+    def _on_motor_state(self, msg: JointState) -> None:
+        if self.exit_code is not None:
+            return
+        try:
+            qm, _, _ = joint_state_arrays(
+                msg, topics.JOINT_NAMES, allow_missing_velocity=True, allow_missing_effort=True
+            )
+        except ConversionError as exc:
+            self._reject(topics.MOTOR_STATES, exc)
+            return
+        self.motors[stamp_to_ns(msg.header.stamp)] = qm
+        self._drain()
+
+    def _drain(self) -> None:
+        """Answer the states in stamp order once each has its motor state (when used)."""
+        while self.states and self.exit_code is None:
+            stamp = next(iter(self.states))
+            if self.use_motor:
+                if stamp not in self.motors:
+                    if len(self.states) > PENDING_LIMIT:  # the partner is not coming
+                        self.states.popitem(last=False)
+                        self._reject(
+                            topics.MOTOR_STATES,
+                            ConversionError("missing", f"no motor state for stamp {stamp} ns"),
+                        )
+                        continue
+                    break
+                q_motor = self.motors.pop(stamp)
+                for old in [k for k in self.motors if k < stamp]:
+                    del self.motors[old]
+            else:
+                q_motor = None
+            q, v = self.states.pop(stamp)
+            self._answer(stamp, q, v, q_motor)
+        while len(self.motors) > PENDING_LIMIT:
+            self.motors.popitem(last=False)
+
+    # -- control --------------------------------------------------------------------------
+
+    def _answer(self, stamp: int, q: np.ndarray, v: np.ndarray, q_motor: np.ndarray | None) -> None:
+        from jem_controller.controller import Controller
+
+        if self.last_ns is not None and stamp <= self.last_ns:
+            self._reject(
+                topics.JOINT_STATES,
+                ConversionError("stamp", f"stamp {stamp} ns not after {self.last_ns} ns"),
+            )
+            return
+        if self.controller is None:
+            self.first_ns = stamp
+            self.controller = Controller(self.model, self.config, q)
+        self.last_ns = stamp
+        t = step_time_s(stamp, self.first_ns)  # type: ignore[arg-type]
+        out = self.controller.step(t, q, v, q_motor)
+        for topic, msg in output_messages(stamp, out):
+            self.pub[topic].publish(msg)
+        self.answered += 1
+        if out.mode != self.mode:
+            self._announce_mode(out, t)
+        if out.diverged is not None:
+            self._diverged(stamp, t, out.diverged)
+
+    def _announce_mode(self, out: Any, t: float) -> None:
+        name = mode_name(out.mode)
+        if self.mode is None:
+            self.log.info(f"t = {t:.3f} s: mode {name}")
+        else:
+            measure = float(out.status[status.MEASURE])
+            self.log.info(
+                f"t = {t:.3f} s: switch {mode_name(self.mode)} -> {name} (measure {measure:.4g})"
+            )
+        self.mode = out.mode
+        self.mode_pub.publish(String(data=name))
+
+    def _diverged(self, stamp: int, t: float, reason: str) -> None:
+        self.log.error(f"divergence at t = {t:.3f} s: {reason}; commanding stopped")
+        self.diag_pub.publish(
+            diagnostic(stamp, 2, f"diverged at t = {t:.3f} s: {reason}", {"t_s": f"{t:.3f}"})
+        )
+        self.exit_code = EXIT_DIVERGED
+
+    # -- timers ---------------------------------------------------------------------------
+
+    def _check_stale(self) -> None:
+        if self.last_state_wall is None or self.stale or self.exit_code is not None:
+            return
+        age = time.monotonic() - self.last_state_wall
+        if age > self.timeout_s:
+            self.stale = True
+            msg = f"no joint state for {age * 1e3:.0f} ms (> state_timeout_ms); commanding stopped"
+            self.log.warn(msg)
+            self.diag_pub.publish(diagnostic(self.last_ns or 0, 1, msg, self._health_values()))
+
+    def _health_values(self) -> dict[str, str]:
+        return {
+            "answered": str(self.answered),
+            "rejected": str(self.rejected),
+            "mode": "" if self.mode is None else mode_name(self.mode),
+            "stale": str(self.stale).lower(),
+        }
+
+    def _publish_health(self) -> None:
+        if self.stale or self.exit_code is not None or self.last_ns is None:
+            return
+        self.diag_pub.publish(diagnostic(self.last_ns, 0, "ok", self._health_values()))
+
+    def flush(self, timeout_s: float = 2.0) -> None:
+        """Wait until the reliable subscribers acknowledged what was published (before exit)."""
+        from rclpy.duration import Duration
+
+        for pub in [*self.pub.values(), self.diag_pub, self.mode_pub]:
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+
+
+def make_executor(kind: str, context: Any = None) -> Any:
+    """``events`` -> rclpy EventsExecutor (fastest); ``single_threaded`` -> the fallback."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
+
+
+def run(options: argparse.Namespace | None, argv: list[str]) -> int:
+    import rclpy
+
+    node = ControllerNode()
+    executor = make_executor(node.values["executor"])
+    executor.add_node(node.node)
+    try:
+        while rclpy.ok() and node.exit_code is None:
+            executor.spin_once(timeout_sec=0.1)
+        if node.exit_code is not None:
+            node.flush()
+        return node.exit_code or 0
+    finally:
+        executor.shutdown()
+        node.node.destroy_node()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return node_main(topics.CONTROLLER_NODE, SPECS, DESCRIPTION, run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

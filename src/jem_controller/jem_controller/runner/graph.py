@@ -1,0 +1,229 @@
+"""The scenario as a ROS 2 graph: plant, controller and recorder as separate processes.
+
+What ``ros2 launch jem_controller jem_sim.launch.py`` does on a full install,
+done here with plain processes so it runs from the virtual environment too:
+every node gets the scenario file with ``--ros-args --params-file``, plus a few
+``-p`` overrides that belong to the run rather than to the scenario (lockstep,
+the bag folder, an ``--end-time``).
+
+Run order and the end of a run:
+
+1. start the recorder, then the controller, then the plant; the plant waits in
+   lockstep until the controller and the recorder subscribe, so nothing is lost;
+2. the plant exits 0 at ``end_time`` -> completed; the controller exits
+   :data:`~jem_controller.controller_node.EXIT_DIVERGED` at a detected divergence
+   -> diverged; any other exit of a node -> failed;
+3. stop what still runs in the order plant, controller, recorder (each with
+   SIGINT, SIGTERM, SIGKILL after timeouts, to its whole process group), the
+   recorder after a short drain so it writes every message still in flight.
+
+Ctrl-C (or SIGTERM) of ``jem_sim`` stops the nodes the same way.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from jem_controller.runner.procs import ManagedProcess, console_command, wait_any
+from jem_controller.runner.scenario import Scenario
+from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
+
+# The controller's exit code at a detected divergence (kept in sync with the node).
+EXIT_DIVERGED = 3
+
+# Parameters the runner sets on the command line (they belong to the run).
+PLANT_OVERRIDES = {"timing": "lockstep", "lockstep_min_subscribers": 2}
+PLANT_END_TIME = "end_time"
+RECORDER_OUTPUT = "output"  # the bag folder; the file inside is <folder name>_0.mcap
+
+NODE_MODULES = {
+    PLANT_NODE: "jem_dynamics_sim.plant_node",
+    CONTROLLER_NODE: "jem_controller.controller_node",
+    RECORDER_NODE: "jem_msgs_py.recorder_node",
+}
+START_ORDER = (RECORDER_NODE, CONTROLLER_NODE, PLANT_NODE)
+STOP_ORDER = (PLANT_NODE, CONTROLLER_NODE, RECORDER_NODE)
+
+
+class RunInterruptedError(Exception):
+    """Ctrl-C or SIGTERM reached the runner."""
+
+
+@dataclass
+class GraphResult:
+    outcome: str  # "completed" | "diverged" | "failed" | "interrupted"
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    message: str = ""  # for "failed": which node, its code and the tail of its log
+    wall_s: float = 0.0  # from the start of the plant to the end of the run [s]
+
+
+def _param_arg(name: str, value: object) -> str:
+    text = ("true" if value else "false") if isinstance(value, bool) else str(value)
+    return f"{name}:={text}"
+
+
+def node_argv(node: str, scenario: Scenario, bag_dir: Path, end_time: float | None) -> list[str]:
+    """Command line of one node: its console script, the scenario file, the run's overrides."""
+    argv = console_command(node, NODE_MODULES[node])
+    argv += ["--ros-args", "--params-file", str(scenario.path)]
+    overrides: dict[str, object] = {}
+    if node == PLANT_NODE:
+        overrides.update(PLANT_OVERRIDES)
+        if end_time is not None:
+            overrides[PLANT_END_TIME] = end_time
+    elif node == RECORDER_NODE:
+        overrides[RECORDER_OUTPUT] = str(bag_dir)
+    for name, value in overrides.items():
+        argv += ["-p", _param_arg(name, value)]
+    return argv
+
+
+def tail(path: Path, lines: int = 5) -> str:
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return "\n".join(text[-lines:])
+
+
+class ClockProgress:
+    """Follows ``/clock`` with a best-effort, depth-1 subscription (costs the plant nothing).
+
+    Best effort matches the plant's reliable publisher and never slows it down;
+    a missed sample only delays the next progress figure.
+    """
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        from jem_msgs_py.convert import stamp_to_ns
+        from jem_msgs_py.topics import CLOCK
+
+        self._rclpy = rclpy
+        self._context = rclpy.Context()
+        # No rclpy signal handlers: Ctrl-C must reach the runner as KeyboardInterrupt.
+        rclpy.init(args=[], context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+        self._node = rclpy.create_node("jem_sim_progress", context=self._context)
+        self.sim_time_s: float | None = None
+
+        def on_clock(msg: Clock) -> None:
+            self.sim_time_s = stamp_to_ns(msg.clock) * 1e-9
+
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._node.create_subscription(Clock, CLOCK, on_clock, qos)
+        self._executor = rclpy.executors.SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    def spin(self, timeout_s: float) -> None:
+        self._executor.spin_once(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        self._executor.shutdown()
+        self._node.destroy_node()
+        self._rclpy.shutdown(context=self._context)
+
+
+def _raise_interrupted(signum: int, frame: object) -> None:
+    raise RunInterruptedError()
+
+
+def run_graph(
+    scenario: Scenario,
+    bag_dir: Path,
+    *,
+    end_time_s: float,
+    end_time_override: float | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    drain_s: float = 1.0,
+    stop_timeouts_s: tuple[float, float] = (5.0, 2.0),
+) -> GraphResult:
+    """Run ``scenario`` as three node processes; node logs go to ``bag_dir/logs/``.
+
+    ``progress(sim_time_s, end_time_s)`` is called a few times a second while the
+    plant runs (``None``: no progress, and the runner itself stays off the graph).
+    """
+    log_dir = bag_dir / "logs"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    env["PYTHONUNBUFFERED"] = "1"  # a node's last words reach its log
+    procs: dict[str, ManagedProcess] = {}
+    logs: dict[str, object] = {}
+    clock: ClockProgress | None = None
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
+    result = GraphResult(outcome="failed")
+    t0 = time.monotonic()
+    try:
+        if progress is not None:
+            clock = ClockProgress()
+        for node in START_ORDER:
+            log = open(log_dir / f"{node}.log", "wb")  # noqa: SIM115 (closed in finally)
+            logs[node] = log
+            proc = ManagedProcess(
+                node,
+                node_argv(node, scenario, bag_dir, end_time_override),
+                env=env,
+                stdout=log.fileno(),
+                stderr=subprocess.STDOUT,
+            )
+            proc.start()
+            procs[node] = proc
+        t0 = time.monotonic()
+        last_report = 0.0
+        while True:
+            if clock is not None:
+                clock.spin(0.05)
+                now = time.monotonic()
+                if clock.sim_time_s is not None and now - last_report > 0.25:
+                    progress(clock.sim_time_s, end_time_s)
+                    last_report = now
+            else:
+                wait_any(list(procs.values()), 0.1)
+            exited = {n: p.poll() for n, p in procs.items() if p.poll() is not None}
+            if not exited:
+                continue
+            if exited.get(PLANT_NODE) == 0 and len(exited) == 1:
+                result.outcome = "completed"
+            elif exited.get(CONTROLLER_NODE) == EXIT_DIVERGED:
+                result.outcome = "diverged"
+            else:
+                node, code = next(iter(exited.items()))
+                result.outcome = "failed"
+                result.message = f"{node} exited with code {code}"
+                detail = tail(log_dir / f"{node}.log")
+                if detail:
+                    result.message += ":\n" + detail
+            break
+        result.wall_s = time.monotonic() - t0
+    except (KeyboardInterrupt, RunInterruptedError):
+        result.outcome = "interrupted"
+        result.wall_s = time.monotonic() - t0
+    finally:
+        # Ignore a second Ctrl-C while stopping: the nodes must still be stopped.
+        old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            if clock is not None:
+                clock.close()
+            for node in STOP_ORDER:
+                proc = procs.get(node)
+                if proc is None:
+                    continue
+                if node == RECORDER_NODE and proc.poll() is None:
+                    time.sleep(drain_s)  # messages still in flight reach the bag
+                proc.stop(stop_timeouts_s)
+                result.exit_codes[node] = proc.returncode
+        finally:
+            for log in logs.values():
+                log.close()  # type: ignore[attr-defined]
+            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGTERM, old_term)
+    return result

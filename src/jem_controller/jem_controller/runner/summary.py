@@ -1,0 +1,246 @@
+"""``summary.json`` of a run, computed from its bag (shared by the ROS and offline runs).
+
+Everything but the wall time comes from the recorded messages, by header stamp
+(sim time), never by log time: a ROS run logs at receive time, an offline run at
+sim time, and both must give the same summary.
+
+Fields (units in the names or below):
+
+- ``scenario``, ``law``: scenario name and the controller's law (rmc, vsc, mcc);
+- ``completed``: the run reached ``end_time_s`` with no divergence and no failed node;
+- ``diverged_at`` [s] or null, ``reason``: sim time and reason of a detected
+  divergence (reason from the controller's ERROR on ``/diagnostics``), or why
+  the run did not complete; ``""`` when it completed;
+- ``path_length_m``, ``path_progress``: commanded path length and the fraction
+  s(t) in [0, 1] of the time scaling reached at the last step the controller
+  answered without divergence;
+- ``max_ee_pos_error_m``, ``max_ee_ori_error_rad``: from ``ee_pose`` against
+  ``ee_pose_desired`` (same stamp), over the steps before a divergence;
+- ``max_deflection_rad``: per joint 1-3, max |output - motor| position, from
+  ``joint_states`` and ``motor_states`` of the same stamp;
+- ``switch_intervals``: ``[[t_in, t_out], ...]`` [s] spent in mcc (``t_out``
+  null if the run ended in mcc), from ``status``;
+- ``steps``: states the controller answered (effort commands recorded);
+- ``sim_time_s``, ``end_time_s``: last recorded state and the planned end;
+- ``wall_s``, ``realtime_factor``: wall time of the run and ``sim_time_s / wall_s``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jem_msgs_py import status as st
+from jem_msgs_py import topics
+from jem_msgs_py.convert import stamp_to_ns
+
+SUMMARY_FILE = "summary.json"
+CONTROLLER_DIAG_NAME = topics.CONTROLLER_NODE  # DiagnosticStatus.name of the controller
+
+T_JOINT_STATES = topics.resolve(topics.JOINT_STATES)
+T_MOTOR_STATES = topics.resolve(topics.MOTOR_STATES)
+T_EFFORT = topics.resolve(topics.EFFORT_COMMAND)
+T_EE_POSE = topics.resolve(topics.EE_POSE)
+T_EE_POSE_DESIRED = topics.resolve(topics.EE_POSE_DESIRED)
+T_STATUS = topics.resolve(topics.STATUS)
+T_DIAGNOSTICS = topics.DIAGNOSTICS
+SUMMARY_TOPICS = (
+    T_JOINT_STATES,
+    T_MOTOR_STATES,
+    T_EFFORT,
+    T_EE_POSE,
+    T_EE_POSE_DESIRED,
+    T_STATUS,
+    T_DIAGNOSTICS,
+)
+
+
+def quaternion_angle(q_desired_xyzw: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation angle [rad] of q_d q^-1, rows of unit quaternions (x, y, z, w).
+
+    2 atan2(|v_e|, |w_e|) rather than 2 acos(|q_d . q|): exact near zero too.
+    """
+    vd, wd = q_desired_xyzw[:, :3], q_desired_xyzw[:, 3:]
+    v, w = q_xyzw[:, :3], q_xyzw[:, 3:]
+    w_e = wd[:, 0] * w[:, 0] + np.sum(vd * v, axis=1)
+    v_e = -wd * v + w * vd - np.cross(vd, v)
+    return 2.0 * np.arctan2(np.linalg.norm(v_e, axis=1), np.abs(w_e))
+
+
+def _pose_arrays(msg: Any) -> tuple[list[float], list[float]]:
+    p, o = msg.pose.position, msg.pose.orientation
+    return [p.x, p.y, p.z], [o.x, o.y, o.z, o.w]
+
+
+def switch_intervals(times_s: np.ndarray, modes: np.ndarray) -> list[list[float | None]]:
+    """Intervals [t_in, t_out] during which ``modes`` is mcc (t_out None if still in mcc)."""
+    out: list[list[float | None]] = []
+    in_mcc = False
+    for t, m in zip(times_s, modes, strict=True):
+        now = int(m) == int(st.Mode.MCC)
+        if now and not in_mcc:
+            out.append([float(t), None])
+        elif in_mcc and not now:
+            out[-1][1] = float(t)
+        in_mcc = now
+    return out
+
+
+def summarize_messages(
+    records: Iterable[tuple[str, Any]],
+    *,
+    scenario: str,
+    law: str,
+    path_length_m: float,
+    end_time_s: float,
+    dt_s: float,
+    wall_s: float,
+    outcome: str = "completed",
+    failure: str = "",
+) -> dict[str, Any]:
+    """Summary from decoded ``(topic, message)`` records in any order.
+
+    ``outcome`` and ``failure`` come from the runner (a failed node, Ctrl-C);
+    the bag alone decides completion otherwise.
+    """
+    out_pos: dict[int, np.ndarray] = {}
+    motor_pos: dict[int, np.ndarray] = {}
+    ee: dict[int, tuple[list[float], list[float]]] = {}
+    ee_d: dict[int, tuple[list[float], list[float]]] = {}
+    status_rows: list[np.ndarray] = []
+    effort_stamps: list[int] = []
+    reasons: list[str] = []
+    for topic, msg in records:
+        if topic == T_JOINT_STATES:
+            out_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
+        elif topic == T_MOTOR_STATES:
+            motor_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
+        elif topic == T_EFFORT:
+            effort_stamps.append(stamp_to_ns(msg.header.stamp))
+        elif topic == T_EE_POSE:
+            ee[stamp_to_ns(msg.header.stamp)] = _pose_arrays(msg)
+        elif topic == T_EE_POSE_DESIRED:
+            ee_d[stamp_to_ns(msg.header.stamp)] = _pose_arrays(msg)
+        elif topic == T_STATUS:
+            row = np.asarray(msg.data, dtype=float)
+            if row.size >= st.SIZE:
+                status_rows.append(row[: st.SIZE])
+        elif topic == T_DIAGNOSTICS:
+            for s in msg.status:
+                if s.name == CONTROLLER_DIAG_NAME and s.level >= 2:  # ERROR
+                    reasons.append(s.message)
+
+    status = np.array(status_rows).reshape(-1, st.SIZE)
+    status = status[np.argsort(status[:, st.SIM_TIME], kind="stable")]
+    div_rows = np.flatnonzero(status[:, st.DIVERGED] > 0.5)
+    diverged_at = float(status[div_rows[0], st.SIM_TIME]) if div_rows.size else None
+    good = status[: div_rows[0]] if div_rows.size else status
+    limit_ns = math.inf if diverged_at is None else round(diverged_at * 1e9)
+
+    stamps = sorted(k for k in ee if k in ee_d and k < limit_ns)
+    if stamps:
+        p = np.array([ee[k][0] for k in stamps])
+        pd = np.array([ee_d[k][0] for k in stamps])
+        q = np.array([ee[k][1] for k in stamps])
+        qd = np.array([ee_d[k][1] for k in stamps])
+        max_pos = float(np.max(np.linalg.norm(pd - p, axis=1)))
+        max_ori = float(np.max(quaternion_angle(qd, q)))
+    else:
+        max_pos = max_ori = math.nan
+    common = [k for k in out_pos if k in motor_pos]
+    if common:
+        defl = np.array([out_pos[k] - motor_pos[k] for k in common])
+        max_defl = [float(x) for x in np.max(np.abs(defl), axis=0)]
+    else:
+        max_defl = [math.nan] * 3
+    sim_time = max(out_pos) * 1e-9 if out_pos else 0.0
+    answered_to = max(effort_stamps) * 1e-9 if effort_stamps else -math.inf
+    reached_end = answered_to >= end_time_s - 1.5 * dt_s
+
+    if diverged_at is not None:
+        reason = reasons[0] if reasons else "divergence detected (reason not recorded)"
+    elif outcome != "completed":
+        reason = failure or outcome
+    elif not reached_end:
+        reason = f"bag ends at {answered_to:.3f} s, before the end time {end_time_s:.3f} s"
+    else:
+        reason = ""
+    completed = diverged_at is None and outcome == "completed" and reached_end
+    return {
+        "scenario": scenario,
+        "law": law,
+        "completed": bool(completed),
+        "diverged_at": diverged_at,
+        "reason": reason,
+        "path_length_m": float(path_length_m),
+        "path_progress": float(good[-1, st.PATH_PROGRESS]) if len(good) else 0.0,
+        "max_ee_pos_error_m": max_pos,
+        "max_ee_ori_error_rad": max_ori,
+        "max_deflection_rad": max_defl,
+        "switch_intervals": switch_intervals(status[:, st.SIM_TIME], status[:, st.MODE]),
+        "steps": len(effort_stamps),
+        "sim_time_s": sim_time,
+        "end_time_s": float(end_time_s),
+        "wall_s": float(wall_s),
+        "realtime_factor": sim_time / wall_s if wall_s > 0 else math.nan,
+    }
+
+
+def read_bag_records(bag_dir: str | os.PathLike[str]) -> Iterable[tuple[str, Any]]:
+    """Decoded ``(topic, message)`` of the summary topics of a bag folder."""
+    from jem_msgs_py.bag import BagReader
+
+    reader = BagReader(bag_dir)
+    for rec in reader.decoded(topics=SUMMARY_TOPICS):
+        yield rec.topic, rec.message
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None  # JSON has no NaN; null reads as "not available"
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
+
+
+def write_summary(path: str | os.PathLike[str], summary: dict[str, Any]) -> Path:
+    p = Path(path)
+    p.write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    return p
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """A short human summary (a few lines)."""
+    if s["completed"]:
+        head = f"{s['scenario']} ({s['law']}): completed"
+    elif s["diverged_at"] is not None:
+        head = f"{s['scenario']} ({s['law']}): DIVERGED at {s['diverged_at']:.3f} s: {s['reason']}"
+    else:
+        head = f"{s['scenario']} ({s['law']}): NOT completed: {s['reason']}"
+
+    def num(x: float | None, fmt: str) -> str:
+        return "n/a" if x is None or not math.isfinite(x) else format(x, fmt)
+
+    defl = ", ".join(num(d, ".3e") for d in s["max_deflection_rad"])
+    intervals = ", ".join(
+        f"[{a:.3f}, {'end' if b is None else format(b, '.3f')}]" for a, b in s["switch_intervals"]
+    )
+    lines = [
+        head,
+        f"  path {s['path_length_m']:.2f} m, progress {s['path_progress']:.3f}",
+        f"  max EE error {num(s['max_ee_pos_error_m'], '.3e')} m, "
+        f"{num(s['max_ee_ori_error_rad'], '.3e')} rad",
+        f"  max deflection j1-j3 [rad]: {defl}",
+        f"  mcc intervals [s]: {intervals or 'none'}",
+        f"  {s['steps']} steps, {s['sim_time_s']:.3f} s sim in {s['wall_s']:.2f} s wall "
+        f"(x{num(s['realtime_factor'], '.2f')} real time)",
+    ]
+    return "\n".join(lines)
