@@ -2,7 +2,11 @@
 <!-- JEM-RMS (joints j1-j6) carrying the Small Fine Arm (j7-j12). Every per-link number is an
      estimate built from public whole-arm totals; docs/model.md gives the basis of each.
      Frames at q = 0 are parallel to the base: x along the outstretched arm, z the mounting-
-     surface normal (shoulder-yaw axis). Pitch axes point along -y (elbow-up at the paper's q0). -->
+     surface normal (shoulder-yaw axis). Pitch axes point along -y (elbow-up at the paper's q0).
+     Link inertias are about the CoM in the child-link frame (solid cylinders along the link).
+     Limits: j1-j6 are the Shuttle RMS figures (stand-ins, no JEM-RMS table is public); the SFA
+     limits (j7-j12) are placeholders. Joint stiffness and damping are plant parameters
+     (PlantParams, the paper's section 5.1), not URDF data. -->
 <robot name="jem_rms_sfa">
   <link name="base_link"/>
   <joint name="j1" type="revolute">
@@ -10,7 +14,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0.3" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.141593" upper="3.141593" effort="1570" velocity="0.08"/>
+    <limit lower="-3.0962" upper="3.0962" effort="1570" velocity="0.03997"/>
   </joint>
   <link name="link1">
     <inertial>
@@ -24,7 +28,7 @@
     <child link="link2"/>
     <origin xyz="0 0 0.35" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-3.141593" upper="3.141593" effort="1570" velocity="0.08"/>
+    <limit lower="0.0" upper="2.485" effort="1570" velocity="0.03997"/>
   </joint>
   <link name="link2">
     <inertial>
@@ -38,7 +42,7 @@
     <child link="link3"/>
     <origin xyz="4.1 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-3.141593" upper="3.141593" effort="1074" velocity="0.08"/>
+    <limit lower="-2.75064" upper="0.0" effort="1074" velocity="0.0560"/>
   </joint>
   <link name="link3">
     <inertial>
@@ -52,7 +56,7 @@
     <child link="link4"/>
     <origin xyz="4.2 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-3.141593" upper="3.141593" effort="470" velocity="0.08"/>
+    <limit lower="-2.0316" upper="2.0316" effort="470" velocity="0.0831"/>
   </joint>
   <link name="link4">
     <inertial>
@@ -66,7 +70,7 @@
     <child link="link5"/>
     <origin xyz="0.35 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.141593" upper="3.141593" effort="470" velocity="0.08"/>
+    <limit lower="-2.0316" upper="2.0316" effort="470" velocity="0.0831"/>
   </joint>
   <link name="link5">
     <inertial>
@@ -80,7 +84,7 @@
     <child link="link6"/>
     <origin xyz="0.45 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-7.801622" upper="7.801622" effort="470" velocity="0.08"/>
+    <limit lower="-7.714" upper="7.714" effort="470" velocity="0.0831"/>
   </joint>
   <link name="link6">
     <inertial>
