@@ -98,8 +98,11 @@ class BagReader:
             summary = self._reader.get_summary()
         except _READ_ERRORS as exc:
             self._file.close()
+            # The footer/summary is what a killed recorder never wrote; the
+            # library's own message (a bogus record length) says little.
+            del exc
             raise BagError(
-                f"{self.mcap_path}: truncated or corrupt MCAP ({_one_line(exc)}); "
+                f"{self.mcap_path}: truncated or corrupt MCAP (no valid footer and summary); "
                 "'jem_bag reindex' recovers the readable part"
             ) from None
         if summary is None or summary.statistics is None:
