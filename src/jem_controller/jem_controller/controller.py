@@ -1,0 +1,161 @@
+"""The controller: one call per measured state, from joint state to joint torques.
+
+Per step: the model quantities at (q, v) (:mod:`.quantities`), the desired pose on the path
+(:mod:`.path`), the singularity measures (:mod:`.measures`), the supervisor's mode
+(:mod:`.supervisor`, law "mcc" only), the active law's torque (:mod:`.laws`) and the divergence
+check (:mod:`.divergence`). No ROS here: the controller node and the offline runner both call
+:meth:`Controller.step` with the arrays a JointState carries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from jem_controller.config import ControllerConfig
+from jem_controller.divergence import DivergenceDetector
+from jem_controller.laws import (
+    Law,
+    LawInput,
+    MomentumConservationControl,
+    ReactionlessMotionControl,
+    VibrationSuppressionControl,
+    ee_reference_acceleration,
+)
+from jem_controller.measures import Measures, compute_measures
+from jem_controller.path import StraightLinePath, orientation_error
+from jem_controller.quantities import Quantities, QuantityEvaluator
+from jem_controller.supervisor import Supervisor, SwitchEvent
+from jem_msgs_py import status
+from jem_msgs_py.status import Mode
+
+
+@dataclass
+class ControlOutput:
+    """What one step produces; arrays in the inertial frame, SI units."""
+
+    tau: np.ndarray  # (9,) [N m] for j4..j12 (zeros once diverged)
+    mode: Mode
+    status: np.ndarray  # (status.SIZE,) laid out as jem_msgs_py.status
+    ee_position: np.ndarray  # (3,) [m]
+    ee_quaternion_xyzw: np.ndarray  # (4,)
+    ee_position_desired: np.ndarray  # (3,) [m]
+    ee_quaternion_desired_xyzw: np.ndarray  # (4,)
+    momentum: np.ndarray  # (3,) mini-arm linear momentum p_m [kg m/s]
+    switched: bool  # the mode changed at this step
+    diverged: str | None  # reason, when divergence was detected (the run must stop)
+
+
+def _quaternion_xyzw(R: np.ndarray) -> np.ndarray:
+    return np.array(pin.Quaternion(R).coeffs())  # Eigen order: x, y, z, w
+
+
+def _state(name: str, x: np.ndarray, n: int = 12) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name}: non-finite value")
+    return x
+
+
+class Controller:
+    """Path tracking with rmc, vsc or vsc/mcc switching, for one run."""
+
+    def __init__(self, model: pin.Model, config: ControllerConfig, q_init: np.ndarray) -> None:
+        self.config = config
+        self.evaluator = QuantityEvaluator(model)
+        q_init = _state("q_init", q_init)
+        Q0 = self.evaluator.evaluate(q_init, np.zeros(12))
+        # The path starts at the end-effector pose of the first measured state.
+        self.path = StraightLinePath(config.path, Q0.ee_position, Q0.ee_rotation)
+        self.det_a_start = compute_measures(Q0).det_a
+        base = Mode.RMC if config.law == "rmc" else Mode.VSC
+        self.supervisor = Supervisor(config.switching, base_mode=base)
+        g = config.gains
+        self.laws: dict[Mode, Law] = {
+            Mode.RMC: ReactionlessMotionControl(g),
+            Mode.VSC: VibrationSuppressionControl(g),
+            Mode.MCC: MomentumConservationControl(g),
+        }
+        self.detector = DivergenceDetector(config.divergence)
+        self.last_quantities: Quantities | None = None
+        self.last_measures: Measures | None = None
+
+    @property
+    def mode(self) -> Mode:
+        return self.supervisor.mode
+
+    @property
+    def events(self) -> list[SwitchEvent]:
+        """Every switch so far, in order."""
+        return self.supervisor.events
+
+    def step(
+        self, t: float, q: np.ndarray, v: np.ndarray, q_motor: np.ndarray | None = None
+    ) -> ControlOutput:
+        """Torque for the output-side state q (12,) [rad], v (12,) [rad/s] at time t [s].
+
+        ``q_motor`` (motor-side positions) is accepted for the wire contract but not needed:
+        with the motor side held, the deflection rate of j1..j3 equals qd_M.
+        """
+        q = _state("q", q)
+        v = _state("v", v)
+        if q_motor is not None:
+            _state("q_motor", q_motor)
+        Q = self.evaluator.evaluate(q, v)
+        meas = compute_measures(Q, self.det_a_start)
+        measure = float(getattr(meas, self.config.switching.measure))
+        ref = self.path(t)
+
+        if self.config.law == "mcc":
+            decision = self.supervisor.update(t, measure, Q.p_m)
+            mode, switched, hold = decision.mode, decision.switched, decision.momentum_hold
+        else:
+            mode, switched, hold = self.supervisor.mode, False, None
+
+        inp = LawInput(
+            ee_acceleration_ref=ee_reference_acceleration(Q, ref, self.config.gains),
+            momentum_hold=hold,
+        )
+        with np.errstate(all="ignore"):  # a singular solve shows up as non-finite torque
+            try:
+                _, tau = self.laws[mode](Q, inp)
+            except np.linalg.LinAlgError:
+                tau = np.full(9, np.nan)
+
+        pos_err = float(np.linalg.norm(ref.position - Q.ee_position))
+        ori_err = float(np.linalg.norm(orientation_error(ref.rotation, Q.ee_rotation)))
+        div = self.detector.check(t, tau, pos_err, ori_err)
+        tau_max = float(np.max(np.abs(tau))) if np.all(np.isfinite(tau)) else float("inf")
+        if div is not None:
+            tau = np.zeros(9)  # never command a diverged torque; the run stops
+
+        st = np.zeros(status.SIZE)
+        st[status.MODE] = float(mode)
+        st[status.MEASURE] = measure
+        st[status.DET_A] = meas.det_a
+        st[status.JM_SIGMA_RATIO] = meas.jm_sigma_ratio
+        st[status.EE_POS_ERROR] = pos_err
+        st[status.EE_ORI_ERROR] = ori_err
+        st[status.PATH_PROGRESS] = ref.progress
+        st[status.TAU_MAX_ABS] = tau_max
+        st[status.SIM_TIME] = t
+        st[status.DIVERGED] = 0.0 if div is None else 1.0
+
+        self.last_quantities = Q
+        self.last_measures = meas
+        return ControlOutput(
+            tau=np.asarray(tau, dtype=float),
+            mode=mode,
+            status=st,
+            ee_position=Q.ee_position,
+            ee_quaternion_xyzw=_quaternion_xyzw(Q.ee_rotation),
+            ee_position_desired=ref.position,
+            ee_quaternion_desired_xyzw=_quaternion_xyzw(ref.rotation),
+            momentum=Q.p_m,
+            switched=switched,
+            diverged=None if div is None else str(div),
+        )

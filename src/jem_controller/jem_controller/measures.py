@@ -1,0 +1,89 @@
+"""Singularity measures of the laws, computed from :class:`~jem_controller.quantities.Quantities`.
+
+A = [J_m; H_Mm] (9x9) is the matrix of the paper's det A (section 4.3). Its rows carry
+different units: three linear-velocity rows [m/rad], three angular rows [rad/rad = 1] and three
+coupling-inertia rows [kg m^2], so det A has units m^3 kg^3 m^6 = kg^3 m^9 and its raw value
+depends on the choice of units. The normalised measures remove that:
+
+- ``det_a`` raw det A [kg^3 m^9] (what the paper plots).
+- ``det_a_rownorm`` |det(D A)| with D = diag(1/|row_i|): each row scaled to unit length,
+  in [0, 1] by Hadamard's inequality (1 for orthogonal rows) [-].
+- ``det_a_relative`` |det A(q) / det A(q_0)| relative to the start [-] (needs the start value).
+- ``a_sigma_ratio`` sigma_min / sigma_max of D A [-] (a conditioning measure of the same matrix).
+- ``vs_sigma_ratio`` sigma_min / sigma_max of D_H H_Mm N_J, N_J = U - J_m^+ J_m [-]: the
+  vibration-suppression task as it is left in the null space of the end-effector task; since
+  rank A = rank J_m + rank(H_Mm N_J), it vanishes exactly where det A does (with J_m of full
+  rank), but it is not contaminated by the conditioning of J_m.
+- ``jm_sigma_ratio`` sigma_min / sigma_max of J_m with its angular rows scaled by a length
+  ``l_ref`` [m] (kinematic singularity; ``l_ref`` = 1 m by default) [-].
+- ``ax_sigma_ratio`` sigma_min / sigma_max of the row-normalised mcc matrix
+  A_x = [J_m; H_bm_yz] (8x9) [-].
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from jem_controller.quantities import Quantities
+
+
+@dataclass(frozen=True)
+class Measures:
+    """All candidate measures at one state; see the module docstring for definitions."""
+
+    det_a: float
+    det_a_rownorm: float
+    det_a_relative: float
+    a_sigma_ratio: float
+    vs_sigma_ratio: float
+    jm_sigma_ratio: float
+    ax_sigma_ratio: float
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def row_normalised(A: np.ndarray) -> np.ndarray:
+    """D A with D = diag(1/|row_i|) (rows of zero norm left as they are)."""
+    norms = np.linalg.norm(A, axis=1)
+    norms[norms == 0.0] = 1.0
+    return A / norms[:, None]
+
+
+def sigma_ratio(A: np.ndarray) -> float:
+    """sigma_min / sigma_max of A (min over the smaller dimension), 0 for a zero matrix."""
+    s = np.linalg.svd(A, compute_uv=False)
+    return float(s[-1] / s[0]) if s[0] > 0.0 else 0.0
+
+
+def matrix_a(Q: Quantities) -> np.ndarray:
+    """A = [J_m; H_Mm] (9x9), rows [m; 1; kg m^2] per rad."""
+    return np.vstack([Q.J_m, Q.H_Mm])
+
+
+def compute_measures(
+    Q: Quantities, det_a_start: float | None = None, l_ref: float = 1.0
+) -> Measures:
+    """All measures at Q; ``det_a_start`` is det A at the first state (nan when not given)."""
+    A = matrix_a(Q)
+    det_a = float(np.linalg.det(A))
+    A_n = row_normalised(A)
+    J = Q.J_m
+    N_J = np.eye(9) - np.linalg.pinv(J) @ J
+    J_scaled = J.copy()
+    J_scaled[3:] *= l_ref  # angular rows [rad/rad] -> [m/rad]
+    if det_a_start is None or det_a_start == 0.0:
+        relative = float("nan")
+    else:
+        relative = abs(det_a / det_a_start)
+    return Measures(
+        det_a=det_a,
+        det_a_rownorm=abs(float(np.linalg.det(A_n))),
+        det_a_relative=relative,
+        a_sigma_ratio=sigma_ratio(A_n),
+        vs_sigma_ratio=sigma_ratio(row_normalised(Q.H_Mm @ N_J)),
+        jm_sigma_ratio=sigma_ratio(J_scaled),
+        ax_sigma_ratio=sigma_ratio(row_normalised(np.vstack([J, Q.H_bm[1:3]]))),
+    )
