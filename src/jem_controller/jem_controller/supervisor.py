@@ -1,6 +1,6 @@
 """Switching supervisor vsc <-> mcc, eq. (16) with the neighbourhood of the singularity.
 
-- manual: mcc for t_in <= t <= t_out (the paper's Sim 4), vsc otherwise.
+- manual: mcc for t_in <= t <= t_out (the paper's Sim 4, to 1 ns), vsc otherwise.
 - auto: a normalised singularity measure mu(t) [-] drives a two-threshold (hysteresis) switch
   with a minimum dwell:
 
@@ -22,6 +22,8 @@ import numpy as np
 
 from jem_controller.config import SwitchingSpec
 from jem_msgs_py.status import MODE_NAMES, Mode
+
+TIME_EPS = 1e-9  # [s]
 
 
 @dataclass(frozen=True)
@@ -67,12 +69,14 @@ class Supervisor:
         self.mode = self.base_mode
 
     def _dwell_ok(self, t: float) -> bool:
-        return self._t_last is None or t - self._t_last >= self.spec.min_dwell_s
+        return self._t_last is None or t - self._t_last >= self.spec.min_dwell_s - TIME_EPS
 
     def _want_mcc(self, t: float, measure: float) -> tuple[bool, str]:
         spec = self.spec
         if spec.mode == "manual":
-            inside = spec.t_in <= t <= spec.t_out
+            # 1 ns slack: the wire's time resolution, so t_k = k * dt lands on the window's
+            # edges whatever the rounding of k * dt in floating point.
+            inside = spec.t_in - TIME_EPS <= t <= spec.t_out + TIME_EPS
             return inside, f"manual window [{spec.t_in:g}, {spec.t_out:g}] s"
         if spec.mode == "auto":
             if not np.isfinite(measure):
