@@ -285,7 +285,7 @@ class ControllerNode:
     def _diverged(self, stamp: int, t: float, reason: str) -> None:
         self.log.error(f"divergence at t = {t:.3f} s: {reason}; commanding stopped")
         self.diag_pub.publish(
-            diagnostic(stamp, 2, f"diverged at t = {t:.3f} s: {reason}", {"t_s": f"{t:.3f}"})
+            diagnostic(stamp, 2, reason, {"t_s": f"{t:.3f}"})
         )
         self.exit_code = EXIT_DIVERGED
 

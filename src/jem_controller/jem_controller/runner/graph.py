@@ -38,7 +38,7 @@ from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
 EXIT_DIVERGED = 3
 
 # Parameters the runner sets on the command line (they belong to the run).
-PLANT_OVERRIDES = {"timing": "lockstep", "lockstep_min_subscribers": 2}
+PLANT_OVERRIDES = {"mode": "lockstep", "lockstep_min_subscribers": 2}
 PLANT_END_TIME = "end_time"
 RECORDER_OUTPUT = "output"  # the bag folder; the file inside is <folder name>_0.mcap
 

@@ -14,13 +14,13 @@ Fields (units in the names or below):
 - ``path_length_m``, ``path_progress``: commanded path length and the fraction
   s(t) in [0, 1] of the time scaling reached at the last step the controller
   answered without divergence;
-- ``max_ee_pos_error_m``, ``max_ee_ori_error_rad``: from ``ee_pose`` against
-  ``ee_pose_desired`` (same stamp), over the steps before a divergence;
+- ``max_ee_pos_error_m``, ``max_ee_ori_error_rad``: |p_d - p| and |log(R_d R^T)| as
+  the controller published them in ``status``, over the steps before a divergence;
 - ``max_deflection_rad``: per joint 1-3, max |output - motor| position, from
   ``joint_states`` and ``motor_states`` of the same stamp;
 - ``switch_intervals``: ``[[t_in, t_out], ...]`` [s] spent in mcc (``t_out``
   null if the run ended in mcc), from ``status``;
-- ``steps``: states the controller answered (effort commands recorded);
+- ``steps``: states the controller answered (``status`` messages recorded);
 - ``sim_time_s``, ``end_time_s``: last recorded state and the planned end;
 - ``wall_s``, ``realtime_factor``: wall time of the run and ``sim_time_s / wall_s``.
 """
@@ -45,37 +45,10 @@ CONTROLLER_DIAG_NAME = topics.CONTROLLER_NODE  # DiagnosticStatus.name of the co
 
 T_JOINT_STATES = topics.resolve(topics.JOINT_STATES)
 T_MOTOR_STATES = topics.resolve(topics.MOTOR_STATES)
-T_EFFORT = topics.resolve(topics.EFFORT_COMMAND)
-T_EE_POSE = topics.resolve(topics.EE_POSE)
-T_EE_POSE_DESIRED = topics.resolve(topics.EE_POSE_DESIRED)
 T_STATUS = topics.resolve(topics.STATUS)
 T_DIAGNOSTICS = topics.DIAGNOSTICS
-SUMMARY_TOPICS = (
-    T_JOINT_STATES,
-    T_MOTOR_STATES,
-    T_EFFORT,
-    T_EE_POSE,
-    T_EE_POSE_DESIRED,
-    T_STATUS,
-    T_DIAGNOSTICS,
-)
-
-
-def quaternion_angle(q_desired_xyzw: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation angle [rad] of q_d q^-1, rows of unit quaternions (x, y, z, w).
-
-    2 atan2(|v_e|, |w_e|) rather than 2 acos(|q_d . q|): exact near zero too.
-    """
-    vd, wd = q_desired_xyzw[:, :3], q_desired_xyzw[:, 3:]
-    v, w = q_xyzw[:, :3], q_xyzw[:, 3:]
-    w_e = wd[:, 0] * w[:, 0] + np.sum(vd * v, axis=1)
-    v_e = -wd * v + w * vd - np.cross(vd, v)
-    return 2.0 * np.arctan2(np.linalg.norm(v_e, axis=1), np.abs(w_e))
-
-
-def _pose_arrays(msg: Any) -> tuple[list[float], list[float]]:
-    p, o = msg.pose.position, msg.pose.orientation
-    return [p.x, p.y, p.z], [o.x, o.y, o.z, o.w]
+# Decoding dominates the cost of a summary: only what it needs (status has the errors).
+SUMMARY_TOPICS = (T_JOINT_STATES, T_MOTOR_STATES, T_STATUS, T_DIAGNOSTICS)
 
 
 def switch_intervals(times_s: np.ndarray, modes: np.ndarray) -> list[list[float | None]]:
@@ -111,29 +84,21 @@ def summarize_messages(
     """
     out_pos: dict[int, np.ndarray] = {}
     motor_pos: dict[int, np.ndarray] = {}
-    ee: dict[int, tuple[list[float], list[float]]] = {}
-    ee_d: dict[int, tuple[list[float], list[float]]] = {}
     status_rows: list[np.ndarray] = []
-    effort_stamps: list[int] = []
     reasons: list[str] = []
     for topic, msg in records:
         if topic == T_JOINT_STATES:
             out_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
         elif topic == T_MOTOR_STATES:
             motor_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
-        elif topic == T_EFFORT:
-            effort_stamps.append(stamp_to_ns(msg.header.stamp))
-        elif topic == T_EE_POSE:
-            ee[stamp_to_ns(msg.header.stamp)] = _pose_arrays(msg)
-        elif topic == T_EE_POSE_DESIRED:
-            ee_d[stamp_to_ns(msg.header.stamp)] = _pose_arrays(msg)
         elif topic == T_STATUS:
             row = np.asarray(msg.data, dtype=float)
             if row.size >= st.SIZE:
                 status_rows.append(row[: st.SIZE])
         elif topic == T_DIAGNOSTICS:
             for s in msg.status:
-                if s.name == CONTROLLER_DIAG_NAME and s.level >= 2:  # ERROR
+                level = s.level[0] if isinstance(s.level, bytes) else int(s.level)
+                if s.name == CONTROLLER_DIAG_NAME and level >= 2:  # ERROR
                     reasons.append(s.message)
 
     status = np.array(status_rows).reshape(-1, st.SIZE)
@@ -141,16 +106,9 @@ def summarize_messages(
     div_rows = np.flatnonzero(status[:, st.DIVERGED] > 0.5)
     diverged_at = float(status[div_rows[0], st.SIM_TIME]) if div_rows.size else None
     good = status[: div_rows[0]] if div_rows.size else status
-    limit_ns = math.inf if diverged_at is None else round(diverged_at * 1e9)
-
-    stamps = sorted(k for k in ee if k in ee_d and k < limit_ns)
-    if stamps:
-        p = np.array([ee[k][0] for k in stamps])
-        pd = np.array([ee_d[k][0] for k in stamps])
-        q = np.array([ee[k][1] for k in stamps])
-        qd = np.array([ee_d[k][1] for k in stamps])
-        max_pos = float(np.max(np.linalg.norm(pd - p, axis=1)))
-        max_ori = float(np.max(quaternion_angle(qd, q)))
+    if len(good):
+        max_pos = float(np.max(good[:, st.EE_POS_ERROR]))
+        max_ori = float(np.max(good[:, st.EE_ORI_ERROR]))
     else:
         max_pos = max_ori = math.nan
     common = [k for k in out_pos if k in motor_pos]
@@ -160,7 +118,7 @@ def summarize_messages(
     else:
         max_defl = [math.nan] * 3
     sim_time = max(out_pos) * 1e-9 if out_pos else 0.0
-    answered_to = max(effort_stamps) * 1e-9 if effort_stamps else -math.inf
+    answered_to = float(status[-1, st.SIM_TIME]) if len(status) else -math.inf
     reached_end = answered_to >= end_time_s - 1.5 * dt_s
 
     if diverged_at is not None:
@@ -184,7 +142,7 @@ def summarize_messages(
         "max_ee_ori_error_rad": max_ori,
         "max_deflection_rad": max_defl,
         "switch_intervals": switch_intervals(status[:, st.SIM_TIME], status[:, st.MODE]),
-        "steps": len(effort_stamps),
+        "steps": len(status),
         "sim_time_s": sim_time,
         "end_time_s": float(end_time_s),
         "wall_s": float(wall_s),
@@ -196,9 +154,10 @@ def read_bag_records(bag_dir: str | os.PathLike[str]) -> Iterable[tuple[str, Any
     """Decoded ``(topic, message)`` of the summary topics of a bag folder."""
     from jem_msgs_py.bag import BagReader
 
-    reader = BagReader(bag_dir)
-    for rec in reader.decoded(topics=SUMMARY_TOPICS):
-        yield rec.topic, rec.message
+    with BagReader(bag_dir) as reader:
+        present = [t for t in SUMMARY_TOPICS if t in reader.topics()]
+        for topic, msg, _log_time in reader.decoded(topics=present):
+            yield topic, msg
 
 
 def _json_safe(value: Any) -> Any:

@@ -1,0 +1,35 @@
+# Node jem_controller: path tracking with vibration suppression (paper sections 2-4).
+# Defaults of section 5.1; `jem_controller --help` lists every parameter with its range.
+# Nested maps are parameter name prefixes: gains.K_p, path.length_m, ...
+jem_controller:
+  ros__parameters:
+    law: vsc                      # rmc (25) | vsc (28) | mcc = vsc with mcc (18) switching
+    gains:
+      K_p: [1000.0, 1000.0, 1000.0, 50.0, 50.0, 50.0]   # [1/s^2] position (m), orientation (rad)
+      K_d: [10.0, 10.0, 10.0, 20.0, 20.0, 20.0]         # [1/s]
+      G_M: [5000.0, 5000.0, 5000.0]                     # [1/s] vibration suppression
+      G_m: [10.0, 10.0]                                 # [1/s] momentum feedback (mcc)
+      D_m: [10.0, 10.0, 10.0, 8.0, 8.0, 8.0, 8.0, 8.0, 8.0]       # [N m s/rad] plant damping model
+      D_mc: [1.0, 1.0, 1000.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]      # [N m s/rad] control damping
+      D_mc_sign: damping          # damping (-D_mc qd) | printed (+D_mc qd, as eqs. 18/25/28 print)
+    path:
+      direction: [0.0, 0.0, 1.0]  # base frame, normalised
+      length_m: 1.0               # [m]
+      duration_s: 20.0            # [s] fifth-order time scaling
+      start_s: 0.0                # [s] after the first state
+    switching:
+      mode: none                  # none | manual (t_in, t_out) | auto (measure + hysteresis)
+      t_in: 8.0                   # [s] manual
+      t_out: 15.0                 # [s] manual
+      measure: det_a_rownorm      # auto: normalised singularity measure
+      enter_below: 0.02           # [-] auto: enter mcc below
+      exit_above: 0.04            # [-] auto: leave mcc above
+      min_dwell_s: 0.5            # [s] auto: minimum time between switches
+    divergence:
+      tau_limit: 5000.0           # [N m]
+      ee_pos_error_limit_m: 0.05  # [m]
+      ee_ori_error_limit_rad: 0.2 # [rad]
+    urdf_path: ""                 # empty: the model shipped with jem_dynamics_sim
+    use_motor_states: true        # pair each joint state with the motor state of its stamp
+    state_timeout_ms: 500.0       # [ms] wall time without a state -> stop commanding (WARN)
+    executor: events              # events | single_threaded

@@ -1,0 +1,23 @@
+# Sim 3 of the paper (section 5.1): vibration suppression control (28), 3.0 m along +z.
+# Expected: meets an algorithmic singularity of vsc and fails (paper: about 15 s).
+#
+# One params file for every node of the run (as ros2 launch passes it to each):
+#   jem_sim run params/scenarios/sim3.yaml --out bags/sim3
+# Path +z (inertial), fifth-order time scaling over 20 s, 40 s run, 1 ms; other
+# gains: the section 5.1 defaults of params/controller.yaml.
+jem_plant:
+  ros__parameters:
+    mode: lockstep                # deterministic: each state waits for its effort
+    dt: 0.001                     # [s] sampling time of section 5.1
+    end_time: 40.0                # [s] total time of the simulation
+    lockstep_min_subscribers: 2   # the controller and the recorder, so nothing is lost
+    # The paper's simulations have no actuator saturation: the bound is far above the
+    # controller's divergence limit (5000 N m), so a divergence, not the plant, ends a run.
+    torque_limit: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0]
+jem_controller:
+  ros__parameters:
+    law: vsc
+    path:
+      length_m: 3.0
+jem_recorder:
+  ros__parameters: {}

@@ -1,0 +1,208 @@
+"""``jem_sim``: run a scenario of the paper end to end and summarise it.
+
+``jem_sim run SCENARIO.yaml --out DIR [--offline] [--plant sim|hil] [--end-time S] [--quiet]``
+
+- default: plant, controller and recorder as three ROS 2 processes with the
+  scenario file (as ``ros2 launch jem_controller jem_sim.launch.py`` would), the
+  plant in lockstep; the run ends at the plant's ``end_time`` or at the
+  controller's divergence exit;
+- ``--offline``: the same plant and controller code in this one process, no ROS
+  graph; same bag layout, same topics, log time = sim time.
+
+Output (``DIR`` is the bag folder; its name names the bag)::
+
+    DIR/DIR_NAME_0.mcap     rosbag2 MCAP (``ros2 bag info DIR`` reads it)
+    DIR/metadata.yaml
+    DIR/summary.json        computed from the bag (see runner/summary.py)
+    DIR/logs/<node>.log     node output of a ROS-graph run
+
+so ``--out bags/sim2`` gives ``bags/sim2/sim2_0.mcap``. A previous run's bag,
+summary and logs in ``DIR`` are replaced.
+
+Exit codes: 0 completed, 3 the controller detected a divergence (the summary
+says when and why; Sim 1 and Sim 3 of the paper end so), 1 a node failed or the
+run did not reach its end, 2 bad command line or scenario, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from jem_controller.runner.scenario import ScenarioError, check_end_time, load_scenario
+
+EXIT_COMPLETED = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jem_sim",
+        description="Run a JEM-RMS/SFA scenario (plant + controller + recorder) and summarise it.",
+        epilog="exit codes: 0 completed, 1 a node failed, 2 bad input, 3 divergence, "
+        "130 interrupted",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scenario params file")
+    run.add_argument("scenario", help="scenario params file (e.g. params/scenarios/sim4.yaml)")
+    run.add_argument(
+        "--out", required=True, help="bag folder to write (e.g. bags/sim4); its name names the bag"
+    )
+    run.add_argument(
+        "--offline", action="store_true", help="one process, no ROS graph (same bag and summary)"
+    )
+    run.add_argument(
+        "--plant", choices=("sim", "hil"), default="sim", help="plant: simulation (default) or HIL"
+    )
+    run.add_argument("--end-time", type=float, default=None, help="stop at this sim time [s]")
+    run.add_argument("--quiet", action="store_true", help="no progress, no summary text")
+    return parser
+
+
+class Progress:
+    """``sim 12.3 / 40.0 s`` on stderr: rewritten in place on a terminal, every 10 % otherwise."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self._last_decile = -1
+
+    def __call__(self, sim_s: float, end_s: float) -> None:
+        if not self.enabled:
+            return
+        if self.tty:
+            print(f"\r  sim {sim_s:8.3f} / {end_s:.3f} s", end="", file=sys.stderr, flush=True)
+            return
+        decile = int(10 * sim_s / end_s) if end_s > 0 else 10
+        if decile > self._last_decile:
+            self._last_decile = decile
+            print(f"  sim {sim_s:.3f} / {end_s:.3f} s", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
+
+
+def _clear_previous(bag_dir: Path) -> None:
+    """Remove what a previous run wrote in ``bag_dir`` (only the runner's own files)."""
+    for p in [*bag_dir.glob(f"{bag_dir.name}_*.mcap"), bag_dir / "metadata.yaml"]:
+        p.unlink(missing_ok=True)
+    (bag_dir / "summary.json").unlink(missing_ok=True)
+    shutil.rmtree(bag_dir / "logs", ignore_errors=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from jem_controller.controller_params import build_config, resolve_values
+    from jem_controller.runner import summary as sm
+    from jem_controller.runner.plant_setup import plant_setup
+    from jem_msgs_py.bag import BagError
+    from jem_msgs_py.params import ParamError
+
+    if args.plant == "hil":
+        print(
+            "jem_sim: --plant hil is not implemented yet (run jem_hil_bridge with the "
+            "controller by hand)",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    try:
+        end_override = check_end_time(args.end_time)
+        scenario = load_scenario(args.scenario)
+        config = build_config(resolve_values(scenario.controller))
+        setup = plant_setup(scenario.plant, end_override)
+    except (ScenarioError, ParamError) as exc:
+        print(f"jem_sim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    bag_dir = Path(args.out)
+    if bag_dir.exists() and not bag_dir.is_dir():
+        print(f"jem_sim: --out {bag_dir} exists and is not a folder", file=sys.stderr)
+        return EXIT_USAGE
+    bag_dir.mkdir(parents=True, exist_ok=True)
+    _clear_previous(bag_dir)
+
+    progress = Progress(not args.quiet)
+    if not args.quiet:
+        mode = "offline" if args.offline else "ROS graph, lockstep"
+        print(
+            f"jem_sim: {scenario.name} ({config.law}, {config.path.length_m:g} m), "
+            f"{setup.end_time_s:g} s, {mode} -> {bag_dir}",
+            file=sys.stderr,
+        )
+    failure = ""
+    if args.offline:
+        from jem_controller.runner.offline import run_offline
+
+        t0 = time.monotonic()
+        try:
+            result = run_offline(scenario, bag_dir, setup=setup, config=config, progress=progress)
+            outcome, failure = result.outcome, result.message
+        except KeyboardInterrupt:
+            outcome = "interrupted"
+        wall_s = time.monotonic() - t0
+    else:
+        from jem_controller.runner.graph import run_graph
+
+        graph = run_graph(
+            scenario,
+            bag_dir,
+            end_time_s=setup.end_time_s,
+            end_time_override=end_override,
+            progress=None if args.quiet else progress,
+        )
+        outcome, wall_s, failure = graph.outcome, graph.wall_s, graph.message
+        bad = {n: c for n, c in graph.exit_codes.items() if c not in (0, EXIT_DIVERGED, None)}
+        if outcome in ("completed", "diverged") and bad:
+            node, code = next(iter(bad.items()))
+            outcome, failure = "failed", f"{node} exited with code {code} when stopped"
+    progress.done()
+
+    try:
+        summary = sm.summarize_messages(
+            sm.read_bag_records(bag_dir),
+            scenario=scenario.name,
+            law=config.law,
+            path_length_m=config.path.length_m,
+            end_time_s=setup.end_time_s,
+            dt_s=setup.dt_s,
+            wall_s=wall_s,
+            outcome=outcome,
+            failure=failure.splitlines()[0] if failure else "",
+        )
+    except BagError as exc:  # a bag that cannot be read: say so in one line
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"jem_sim: no summary, the bag in {bag_dir} is unreadable: {first}", file=sys.stderr)
+        if failure:
+            print(f"jem_sim: {failure}", file=sys.stderr)
+        return EXIT_INTERRUPTED if outcome == "interrupted" else EXIT_FAILED
+    sm.write_summary(bag_dir / sm.SUMMARY_FILE, summary)
+    if failure:
+        print(f"jem_sim: {failure}", file=sys.stderr)
+    if not args.quiet:
+        print(sm.format_summary(summary))
+        print(f"  bag and summary: {bag_dir}")
+    if outcome == "interrupted":
+        return EXIT_INTERRUPTED
+    if summary["completed"]:
+        return EXIT_COMPLETED
+    if summary["diverged_at"] is not None:
+        return EXIT_DIVERGED
+    return EXIT_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        return run(args)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
