@@ -1,0 +1,71 @@
+"""Plant throughput: RK4 steps per second of the flexible-joint plant.
+
+Run: ``python bench/bench_plant.py`` (prints the figures), or import and call
+``run()`` (returns them as a dict). A scenario is 40 000 steps (40 s at 1 ms).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
+from jem_dynamics_sim.model import Q0, load_model
+from jem_dynamics_sim.sensors import Sensors
+
+
+def _rate(fn, n: int, repeats: int) -> float:
+    """Median calls per second of ``fn`` over ``repeats`` runs of ``n`` calls."""
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        rates.append(n / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def run(n_steps: int = 4000, repeats: int = 5) -> dict:
+    """Median rates [1/s] of: plant step (substeps 1 and 2), step + sensors, one ABA call."""
+    model = load_model()
+    rng = np.random.default_rng(0)
+    q0 = Q0 + rng.uniform(-0.01, 0.01, 12)
+    tau = rng.uniform(-5.0, 5.0, 9)  # [N m]
+    results: dict[str, float] = {}
+    for substeps in (1, 2):
+        plant = FlexibleJointPlant(model, PlantParams(substeps=substeps), q0, q_motor_macro=Q0[:3])
+        results[f"steps_per_s_substeps{substeps}"] = _rate(
+            lambda p=plant: p.step(tau), n_steps, repeats
+        )
+    plant = FlexibleJointPlant(model, PlantParams(), q0, q_motor_macro=Q0[:3])
+    sensors = Sensors()
+
+    def step_and_measure() -> None:
+        sensors.measure(plant, tau)
+        plant.step(tau)
+
+    results["steps_with_sensors_per_s"] = _rate(step_and_measure, n_steps, repeats)
+    data = model.createData()
+    v = np.zeros(12)
+    t12 = np.zeros(12)
+    results["aba_calls_per_s"] = _rate(
+        lambda: pin.aba(model, data, q0, v, t12), 4 * n_steps, repeats
+    )
+    results["scenario_40s_estimate_s"] = 40_000 / results["steps_per_s_substeps1"]
+    return results
+
+
+def main() -> None:
+    r = run()
+    print(f"plant steps/s (RK4, 1 sub-step):  {r['steps_per_s_substeps1']:10.0f}")
+    print(f"plant steps/s (RK4, 2 sub-steps): {r['steps_per_s_substeps2']:10.0f}")
+    print(f"plant step + sensors per s:       {r['steps_with_sensors_per_s']:10.0f}")
+    print(f"pinocchio aba calls/s:            {r['aba_calls_per_s']:10.0f}")
+    print(f"40 s scenario, plant only:        {r['scenario_40s_estimate_s']:10.2f} s")
+
+
+if __name__ == "__main__":
+    main()
