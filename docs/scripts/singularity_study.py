@@ -139,7 +139,7 @@ def run_sim(
     run = Run(sim=sim, law=law, length_m=length)
     run.measures = {name: [] for name in MEASURE_NAMES}
     dt_ns = round(params.dt * 1e9)
-    n_steps = int(round(end_time / params.dt))
+    n_steps = round(end_time / params.dt)
     for k in range(n_steps + 1):
         t = k * dt_ns * 1e-9  # [s], integer-nanosecond clock as the runner uses
         q, v = plant.q, plant.v
