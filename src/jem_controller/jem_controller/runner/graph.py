@@ -79,6 +79,7 @@ def node_argv(node: str, scenario: Scenario, bag_dir: Path, end_time: float | No
             overrides[PLANT_END_TIME] = end_time
     elif node == RECORDER_NODE:
         overrides[RECORDER_OUTPUT] = str(bag_dir)
+        overrides["overwrite"] = True
     for name, value in overrides.items():
         argv += ["-p", _param_arg(name, value)]
     return argv

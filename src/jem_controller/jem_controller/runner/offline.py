@@ -34,11 +34,11 @@ from jem_controller.controller_node import (
     step_time_s,
 )
 from jem_controller.runner.plant_setup import PlantSetup
-from jem_controller.runner.recording import declare_topics
+from jem_controller.runner.recording import declare_topics, recorded_topics
 from jem_controller.runner.scenario import Scenario
 from jem_msgs_py import topics
 from jem_msgs_py.bag import BagWriter
-from jem_msgs_py.convert import make_joint_state, ns_to_stamp
+from jem_msgs_py.convert import ConversionError, make_joint_state, ns_to_stamp
 
 PROGRESS_EVERY = 500  # steps between progress calls
 
@@ -64,9 +64,10 @@ def run_offline(
 
     plant, sensors = setup.build()
     model = setup.controller_model(scenario.controller)
-    recorded = set(setup.recorded_topics(scenario.recorder))
+    table = recorded_topics(scenario.recorder)
+    recorded = set(table)
     writer = BagWriter(bag_dir, bag_dir.name, overwrite=True)
-    declare_topics(writer, recorded)
+    declare_topics(writer, table)
 
     def record(topic: str, msg: Any, stamp_ns: int) -> None:
         if topic in recorded:
@@ -109,8 +110,11 @@ def run_offline(
             out = controller.step(
                 t, meas.output_position, meas.output_velocity, meas.motor_position
             )
+            effort_msg = None
             for topic, msg in output_messages(stamp_ns, out):
                 record(topics.resolve(topic), msg, stamp_ns)
+                if topic == topics.EFFORT_COMMAND:
+                    effort_msg = msg
             if out.mode != mode:
                 mode = out.mode
                 record(topics.resolve(topics.MODE), String(data=mode_name(mode)), stamp_ns)
@@ -122,9 +126,10 @@ def run_offline(
             if k + 1 == setup.n_states:
                 break  # the last state is answered, the plant stops (as the node does)
             try:
-                tau = setup.applied_tau(out.tau)
-            except RuntimeError as exc:  # the plant node would refuse it and time out
-                result.outcome, result.message = "failed", str(exc)
+                tau = setup.applied_tau(effort_msg)
+            except ConversionError as exc:  # the plant node would refuse it and time out
+                result.outcome = "failed"
+                result.message = f"jem_plant would reject the effort at t = {t:.3f} s: {exc}"
                 break
             plant.step(tau)
             if progress is not None and k % PROGRESS_EVERY == 0:

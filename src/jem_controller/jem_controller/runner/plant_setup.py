@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from jem_controller.runner.recording import ALL_TOPICS
 from jem_msgs_py.params import ParamError, validate_value
 from jem_msgs_py.topics import PLANT_NODE
 
@@ -67,33 +66,29 @@ class PlantSetup:
         return self.config.end_step * self.dt_ns * 1e-9
 
     def build(self) -> tuple[Any, Any]:
-        """A fresh plant at q0 and its sensors."""
-        from jem_dynamics_sim.dynamics import FlexibleJointPlant
+        """A fresh plant at q0 and its sensors: the node's own classes (brakes released)."""
+        from jem_dynamics_sim.brakes import BrakedArm
         from jem_dynamics_sim.sensors import Sensors
 
-        plant = FlexibleJointPlant(self.model, self.config.plant, self.config.q0)
+        plant = BrakedArm(self.model, self.config.plant, self.config.q0)
         return plant, Sensors(self.config.sensors)
 
     def initial_tau(self) -> np.ndarray:
         """Torque reported with state 0 (nothing commanded yet) [N m]."""
         return np.zeros(9)
 
-    def applied_tau(self, tau: np.ndarray) -> np.ndarray:
-        """The effort as the plant node takes it off the wire: float64 j4..j12, checked.
+    def applied_tau(self, effort_msg: Any) -> np.ndarray:
+        """The effort as the plant node takes it off the wire (``effort_array`` with its limit).
 
         Raises:
-            RuntimeError: an effort the plant node would refuse (beyond ``torque_limit``):
-                in lockstep the node would then wait for a valid one and time out.
+            ConversionError: an effort the plant node would refuse (beyond
+                ``torque_limit``); in lockstep the node would wait for a valid one
+                and time out.
         """
-        tau = np.asarray(tau, dtype=np.float64)
-        limit = self.config.plant.torque_limit
-        if not np.all(np.isfinite(tau)) or np.any(np.abs(tau) > limit):
-            i = int(np.argmax(np.abs(tau) / limit))
-            raise RuntimeError(
-                f"jem_plant would reject the effort: |tau[j{i + 4}]| = {abs(tau[i]):.6g} N m "
-                f"> torque_limit {limit[i]:.6g} N m"
-            )
-        return tau
+        from jem_msgs_py.convert import effort_array
+        from jem_msgs_py.topics import ACTIVE_JOINT_NAMES
+
+        return effort_array(effort_msg, ACTIVE_JOINT_NAMES, self.config.plant.torque_limit)
 
     def controller_model(self, controller_section: Mapping[str, Any]) -> Any:
         """The controller's model: its own ``urdf_path``, else the plant's model file."""
@@ -101,13 +96,6 @@ class PlantSetup:
 
         urdf = controller_section.get("urdf_path") or None
         return self.model if urdf == self.config.urdf_path else load_model(urdf)
-
-    def recorded_topics(self, recorder_section: Mapping[str, Any]) -> tuple[str, ...]:
-        """Topics the recorder of the scenario records (its ``topics``, else all)."""
-        wanted = recorder_section.get("topics")
-        if not wanted:
-            return ALL_TOPICS
-        return tuple(t for t in ALL_TOPICS if t in set(wanted))
 
 
 def plant_setup(section: Mapping[str, Any], end_time_override: float | None = None) -> PlantSetup:

@@ -1,42 +1,35 @@
-"""Topics of a scenario bag: fully qualified name -> (type, offered QoS), as the nodes publish them.
+"""Topics of a scenario bag, chosen as the recorder chooses them.
 
-The offline runner declares these in its bag so that it matches what the
-recorder writes in a ROS-graph run (types, and the publishers' QoS so that
-``ros2 bag play`` offers the same profiles).
+The offline runner declares in its bag what ``jem_recorder`` would record in
+a ROS-graph run of the same scenario: the wire-contract topics (types and the
+publishers' offered QoS, so ``ros2 bag play`` offers the same profiles)
+selected by the recorder's ``topics`` and ``exclude_regex`` parameters, read
+from the scenario's ``jem_recorder`` section with the recorder's own schema.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Mapping
 from typing import Any
 
-from jem_msgs_py import qos, topics
-
-TOPIC_TYPES: dict[str, tuple[str, Any]] = {
-    topics.CLOCK: ("rosgraph_msgs/msg/Clock", qos.CLOCK_QOS),
-    topics.resolve(topics.JOINT_STATES): ("sensor_msgs/msg/JointState", qos.STATE_QOS),
-    topics.resolve(topics.MOTOR_STATES): ("sensor_msgs/msg/JointState", qos.STATE_QOS),
-    topics.resolve(topics.EFFORT_COMMAND): ("sensor_msgs/msg/JointState", qos.COMMAND_QOS),
-    topics.resolve(topics.EE_POSE): ("geometry_msgs/msg/PoseStamped", qos.CONTROLLER_OUTPUT_QOS),
-    topics.resolve(topics.EE_POSE_DESIRED): (
-        "geometry_msgs/msg/PoseStamped",
-        qos.CONTROLLER_OUTPUT_QOS,
-    ),
-    topics.resolve(topics.MOMENTUM): (
-        "geometry_msgs/msg/Vector3Stamped",
-        qos.CONTROLLER_OUTPUT_QOS,
-    ),
-    topics.resolve(topics.STATUS): ("std_msgs/msg/Float64MultiArray", qos.CONTROLLER_OUTPUT_QOS),
-    topics.resolve(topics.MODE): ("std_msgs/msg/String", qos.MODE_QOS),
-    topics.DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", qos.DIAGNOSTICS_QOS),
-}
-
-ALL_TOPICS: tuple[str, ...] = tuple(TOPIC_TYPES)
+from jem_controller.runner.plant_setup import section_values
+from jem_msgs_py.recorder_node import SPECS as RECORDER_SPECS
+from jem_msgs_py.recorder_node import TopicSelector, contract_topics
+from jem_msgs_py.topics import RECORDER_NODE
 
 
-def declare_topics(writer: Any, names: Iterable[str]) -> None:
-    """``add_topic`` every name of ``names`` known here (in the table's order)."""
-    wanted = set(names)
-    for name, (msg_type, profile) in TOPIC_TYPES.items():
-        if name in wanted:
-            writer.add_topic(name, msg_type, profile)
+def recorded_topics(recorder_section: Mapping[str, Any]) -> dict[str, tuple[str, Any]]:
+    """Fully qualified topic -> (type, offered QoS) that the scenario's recorder records.
+
+    Raises:
+        ParamError: an unknown or invalid recorder parameter.
+    """
+    values = section_values(RECORDER_SPECS, recorder_section, RECORDER_NODE)
+    selector = TopicSelector(values["topics"], values["exclude_regex"])
+    return {name: spec for name, spec in contract_topics().items() if selector.wants(name)}
+
+
+def declare_topics(writer: Any, table: Mapping[str, tuple[str, Any]]) -> None:
+    """``add_topic`` every topic of ``table`` (name -> (type, QoS))."""
+    for name, (msg_type, profile) in table.items():
+        writer.add_topic(name, msg_type, profile)
