@@ -45,8 +45,7 @@ def _sym(M: np.ndarray) -> np.ndarray:
 def test_energy_is_conserved_without_dampers_over_40_s(model):
     """Kinetic + spring energy, no damping, no torque, 40 000 RK4 steps of 1 ms.
 
-    Tolerance: relative drift < 1e-9 (measured about 1e-12; explicit Euler
-    would gain hundreds of percent here).
+    Tolerance: largest relative drift < 1e-9 (measured 1.6e-10, E0 = 211 J).
     """
     q0, v0 = _perturbed_state()
     plant = FlexibleJointPlant(model, PlantParams(**NO_DAMPING), q0, v0, q_motor_macro=Q0[PASSIVE])
@@ -67,9 +66,10 @@ def test_energy_drop_equals_dissipated_work(model):
     """With D_M, D_m of the paper: E(0) - E(T) = integral of qd^T D qd dt.
 
     Two checks over 10 s: the plant's own RK4-integrated dissipation matches
-    the energy drop to 1e-9 relative (measured about 1e-12); an independent
-    trapezoid rule on the 1 ms samples of qd^T D qd matches to 1e-3 relative
-    (its O(dt^2) error on the ~10 ms decay of the light SFA joints).
+    the energy drop to 1e-8 relative (measured 1.3e-10: E is not an exact
+    invariant of the RK4 map); an independent trapezoid rule on the 1 ms
+    samples of qd^T D qd matches to 1e-5 relative (measured 7e-7, its O(dt^2)
+    error on the ~10 ms decay of the light SFA joints).
     """
     q0, v0 = _perturbed_state(seed=1)
     params = PlantParams()
@@ -84,9 +84,9 @@ def test_energy_drop_equals_dissipated_work(model):
         power.append(float(v @ (D * v)))  # [W]
     drop = E0 - plant.energy()
     assert drop > 0.3 * E0  # the dampers did real work
-    assert plant.dissipated_energy == pytest.approx(drop, rel=1e-9)
+    assert plant.dissipated_energy == pytest.approx(drop, rel=1e-8)
     trapezoid = params.dt * (sum(power) - 0.5 * (power[0] + power[-1]))  # [J]
-    assert trapezoid == pytest.approx(drop, rel=1e-3)
+    assert trapezoid == pytest.approx(drop, rel=1e-5)
 
 
 def test_energy_balance_with_torque(model):
