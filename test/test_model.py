@@ -167,3 +167,28 @@ def test_missing_tool_frame(tmp_path):
 def test_shipped_urdf_names_no_local_paths():
     text = default_urdf_path().read_text()
     assert not re.search(r"(/work|/tmp|/root|/home)\b", text)
+
+
+def test_inertias_are_the_solid_cylinders_drawn_as_visuals():
+    """The basis docs/model.md gives: each link is a solid cylinder of its mass, with
+    the visual's radius r and length L; axial m r^2 / 2, transverse m (3 r^2 + L^2) / 12,
+    about the CoM (1 % covers the rounding of the table). Link 1 stands vertical, so
+    its axial moment is Izz."""
+    root = ET.fromstring(default_urdf_path().read_text())
+    checked = 0
+    for link in root.findall("link"):
+        inertial, visual = link.find("inertial"), link.find("visual")
+        if inertial is None:
+            continue
+        mass = float(inertial.find("mass").get("value"))
+        cyl = visual.find("geometry/cylinder")
+        r, length = float(cyl.get("radius")), float(cyl.get("length"))
+        # A visual with pitch pi/2 lies along x, otherwise along z.
+        along_x = abs(float(visual.find("origin").get("rpy").split()[1])) > 1.0
+        axial, transverse = mass * r**2 / 2.0, mass * (3.0 * r**2 + length**2) / 12.0
+        a = {k: float(v) for k, v in inertial.find("inertia").attrib.items()}
+        expected = (axial, transverse, transverse) if along_x else (transverse, transverse, axial)
+        assert (a["ixx"], a["iyy"], a["izz"]) == pytest.approx(expected, rel=0.01), link.get("name")
+        assert a["ixy"] == a["ixz"] == a["iyz"] == 0.0
+        checked += 1
+    assert checked == 12
