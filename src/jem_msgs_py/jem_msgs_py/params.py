@@ -78,6 +78,9 @@ class ParamSpec:
     def __post_init__(self) -> None:
         if self.type not in TYPES:
             raise ValueError(f"ParamSpec {self.name!r}: unknown type {self.type!r}")
+        if self.is_array and len(self.default) == 0:
+            # rclpy cannot infer the type of an empty list, and rcl reads `[]` as unset.
+            raise ValueError(f"ParamSpec {self.name!r}: an array default must not be empty")
         # The default must pass the spec's own checks: a wrong default is a bug.
         validate_value(self, self.default)
 
@@ -447,10 +450,12 @@ def _split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[list[str]]]:
     return user, blocks
 
 
-def _ros_block_facts(blocks: Sequence[Sequence[str]], node_name: str) -> tuple[list[str], str, str]:
+def _ros_block_facts(
+    blocks: Sequence[Sequence[str]], node_name: str
+) -> tuple[list[str], str, str | None]:
     """Params files, the (possibly remapped) node name and namespace from ``--ros-args``."""
     files: list[str] = []
-    name, namespace = node_name, "/"
+    name, namespace = node_name, None  # None: not remapped
     for block in blocks:
         for j, arg in enumerate(block):
             if arg == "--params-file":
@@ -506,6 +511,36 @@ def format_parameter_markdown(specs: Sequence[ParamSpec]) -> str:
     return "\n".join(rows)
 
 
+def _node_relative_copies(
+    args: list[str], files: Sequence[str], node_name: str, tmpdir: str
+) -> list[str]:
+    """``args`` with each params file that has a bare ``<node_name>:`` key replaced by a copy.
+
+    rcl reads a top-level key without a leading slash as an absolute name
+    (``jem_plant`` = ``/jem_plant``), so it would not reach the node in its
+    namespace (``/jem/jem_plant``). The suite's params files use the plain
+    ``<node_name>: ros__parameters:`` layout, meaning "this node, in whatever
+    namespace it runs"; the copy spells that as ``/**/<node_name>``.
+    """
+    import yaml
+
+    out = list(args)
+    for n, path in enumerate(files):
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+        if node_name not in doc:
+            continue
+        fixed = {(f"/**/{k}" if k == node_name else k): v for k, v in doc.items()}
+        copy = os.path.join(tmpdir, f"{n}_{os.path.basename(path)}")
+        with open(copy, "w", encoding="utf-8") as fh:
+            yaml.safe_dump(fixed, fh, default_flow_style=None, sort_keys=False)
+        for i in range(len(out) - 1):
+            if out[i] == "--params-file" and out[i + 1] == path:
+                out[i + 1] = copy
+                break
+    return out
+
+
 def node_main(
     node_name: str,
     specs: Sequence[ParamSpec],
@@ -513,13 +548,17 @@ def node_main(
     run: Callable[[argparse.Namespace | None, list[str]], int],
     argv: Sequence[str] | None = None,
     add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
+    namespace: str = "/jem",
 ) -> int:
     """The common ``main()`` of every node; returns the process exit code.
 
     1. ``--help`` (before ``--ros-args``) prints ``description``, the usage and
        every parameter with type, default, constraints and meaning; exit 0.
     2. Every ``--ros-args --params-file F`` is checked by
-       :func:`check_params_file` before rclpy starts.
+       :func:`check_params_file` before rclpy starts. A bare ``<node_name>:``
+       section applies to the node in any namespace (see
+       :func:`_node_relative_copies`); ``namespace`` is the node's default
+       namespace (``-r __ns:=...`` overrides it).
     3. ``rclpy.init(args=argv)`` with rclpy's signal handlers (SIGINT and
        SIGTERM shut the context down; ``spin`` then raises
        ``ExternalShutdownException``).
@@ -557,28 +596,32 @@ def node_main(
     if add_arguments is None:
         options = None
     try:
-        files, name, namespace = _ros_block_facts(blocks, node_name)
+        files, name, ns = _ros_block_facts(blocks, node_name)
         for path in files:
-            check_params_file(path, name, specs, namespace)
+            check_params_file(path, name, specs, namespace if ns is None else ns)
     except ParamError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+
+    import tempfile
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # rcl rejected the ROS arguments
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{prog}: bad --ros-args: {first}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        return int(run(options, args))
-    except ParamError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_OK
-    finally:
-        rclpy.try_shutdown()
+    with tempfile.TemporaryDirectory(prefix=f"{node_name}_params_") as tmpdir:
+        ros_args = _node_relative_copies(args, files, name, tmpdir)
+        try:
+            rclpy.init(args=ros_args)
+        except Exception as exc:  # rcl rejected the ROS arguments
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"{prog}: bad --ros-args: {first}", file=sys.stderr)
+            return EXIT_USAGE
+        try:
+            return int(run(options, ros_args))
+        except ParamError as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return EXIT_OK
+        finally:
+            rclpy.try_shutdown()
