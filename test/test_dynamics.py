@@ -114,7 +114,8 @@ def test_dM_dt_equals_C_plus_C_transpose(model):
         dM /= 2.0 * eps
         C = pin.computeCoriolisMatrix(model, data, q, v).copy()
         scale = np.abs(dM).max()
-        assert np.abs(dM - (C + C.T)).max() < 1e-6 * scale
+        # central differences: O(eps^2) truncation, O(1e-16/eps) rounding (measured 1.7e-9)
+        assert np.abs(dM - (C + C.T)).max() < 1e-7 * scale
 
 
 def test_C_qd_equals_nonlinear_effects(model):

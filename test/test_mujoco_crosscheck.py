@@ -207,5 +207,6 @@ def test_trajectories_agree_over_one_second(pair):
         mujoco.mj_step(mj_model, mj_data)
     assert mj_data.time == pytest.approx(plant.t)
     assert np.abs(plant.q - q0).max() > 1e-3  # it moved
-    assert np.allclose(plant.q, mj_data.qpos, rtol=0.0, atol=1e-9)
-    assert np.allclose(plant.v, mj_data.qvel, rtol=0.0, atol=1e-9)
+    # Both are classical RK4 with the force held: agreement to rounding (measured 1e-14).
+    assert np.allclose(plant.q, mj_data.qpos, rtol=0.0, atol=1e-11)
+    assert np.allclose(plant.v, mj_data.qvel, rtol=0.0, atol=1e-11)
