@@ -1,0 +1,408 @@
+"""``jem_plant``: the simulated JEM-RMS/SFA as a ROS 2 node (a thin adapter).
+
+The physics is :mod:`jem_dynamics_sim.dynamics` (RK4 of eq. 17),
+:mod:`jem_dynamics_sim.sensors` and :mod:`jem_dynamics_sim.brakes`; this module
+only moves their arrays on and off the wire (``docs/interfaces.md``):
+
+- publishes ``joint_states`` (output-side encoders: position, velocity,
+  effort = measured joint torque) and ``motor_states`` (motor-side
+  resolvers), names ``j1``..``j12``, one sample per step;
+- subscribes ``effort_command`` (names ``j4``..``j12``, ``effort`` [N m]);
+  an effort with NaN/Inf, wrong names or count, or beyond the torque limit
+  is rejected, counted and logged (rate-limited), never applied;
+- publishes ``/diagnostics`` with its counters at ``diagnostics_period_s``.
+
+Two timing modes (``mode``):
+
+lockstep
+    Waits until ``effort_command`` has a publisher and ``joint_states`` has
+    ``lockstep_min_subscribers`` matched subscribers, then for k = 0, 1, ...:
+    publishes ``/clock`` = t_k = k * dt and the states stamped t_k, waits for
+    the effort stamped exactly t_k (others are counted as ``rejected_stamp``),
+    integrates one step with it. The answer to state N = end_time / dt ends
+    the run (exit 0); no answer within ``lockstep_timeout_s`` ends it with
+    exit 1. Deterministic: the trajectory is the offline runner's, bit for bit.
+
+realtime
+    A dedicated thread runs a 1 kHz loop on absolute deadlines
+    (``time.monotonic_ns``): each cycle integrates one step with the latest
+    valid effort (zero-order hold) and publishes the states stamped by the ROS
+    clock. Counts ``missing`` (a cycle without a new effort), ``late`` (an
+    effort answering an older state than the newest one published) and
+    ``overruns`` (a cycle started more than one period late). No valid effort
+    for ``effort_timeout_ms`` -> safe state: zero torque and the brakes on
+    j4..j12 (:mod:`jem_dynamics_sim.brakes`), a WARN log and an ERROR
+    diagnostics level; an effort answering a state published after the brakes
+    went on releases them. The plant starts braked, waiting for its first
+    effort, as the real arm would.
+
+The effort reported for j4..j12 with state k is the torque held over the step
+that ended at t_k (zero at k = 0), or the brake torque while braked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from jem_msgs_py import diagnostics, qos, topics
+from jem_msgs_py.convert import (
+    ConversionError,
+    effort_array,
+    make_joint_state,
+    ns_to_stamp,
+    stamp_to_ns,
+)
+from jem_msgs_py.params import (
+    EXIT_FAILURE,
+    EXIT_OK,
+    ParamError,
+    declare_parameters,
+    node_main,
+)
+
+from .brakes import BrakedArm
+from .model import ModelError, load_model
+from .plant_config import PLANT_SPECS, PlantConfig, build_config
+from .sensors import Sensors
+
+DESCRIPTION = (
+    "Simulated JEM-RMS/SFA plant: 12-joint flexible-joint dynamics (RK4, Pinocchio); "
+    "publishes joint_states, motor_states and /clock, applies effort_command "
+    "(lockstep or realtime)."
+)
+HARDWARE_ID = "jem_rms_sfa_sim"
+REJECT_REASONS = ("nan", "inf", "names", "count", "missing", "limit", "stamp")
+COUNTERS = (
+    "steps",
+    "states_published",
+    "efforts_received",
+    "efforts_applied",
+    *(f"rejected_{r}" for r in REJECT_REASONS),
+    "late",
+    "missing",
+    "overruns",
+    "safe_state_entries",
+)
+RESYNC_PERIODS = 50  # realtime: further behind than this, drop the backlog of deadlines
+
+
+@dataclass(frozen=True)
+class _Effort:
+    tau: np.ndarray  # [N m] (9,)
+    stamp_ns: int  # header stamp: the state it answers
+    rx_ns: int  # monotonic receive time
+
+
+class PlantNode(Node):
+    """The plant node; ``run()`` runs the mode's loop and returns the exit code."""
+
+    def __init__(self) -> None:
+        super().__init__(topics.PLANT_NODE, namespace=topics.DEFAULT_NAMESPACE)
+        values = declare_parameters(self, PLANT_SPECS)
+        try:
+            model = load_model(values["urdf_path"] or None)
+        except ModelError as exc:
+            raise ParamError(f"parameter 'urdf_path': {exc}") from None
+        self.cfg: PlantConfig = build_config(values, model)
+        self.arm = BrakedArm(model, self.cfg.plant, self.cfg.q0)
+        self.sensors = Sensors(self.cfg.sensors)
+        self._limit = self.cfg.plant.torque_limit
+        self._lock = threading.Lock()
+        self.counters = diagnostics.Counters(COUNTERS)
+        self._last_log: dict[str, float] = {}
+        self._tau = np.zeros(len(topics.ACTIVE_JOINT_NAMES))  # [N m] held torque
+        self._k = 0
+        self._last_stamp_ns = -1  # stamp of the newest state published
+        # lockstep
+        self._awaiting_ns: int | None = None
+        self._answer: np.ndarray | None = None
+        # realtime
+        self._latest: _Effort | None = None
+        self._fresh = 0
+        self._braked_since_ns: int | None = None  # stamp of the last state before braking
+        self._status_note = ""
+
+        depth = self.cfg.qos_depth
+        self._joint_pub = self.create_publisher(
+            JointState, topics.JOINT_STATES, qos.stream_qos(depth=depth)
+        )
+        self._motor_pub = self.create_publisher(
+            JointState, topics.MOTOR_STATES, qos.stream_qos(depth=depth)
+        )
+        self._clock_pub = (
+            self.create_publisher(Clock, topics.CLOCK, qos.stream_qos(depth=depth))
+            if self.cfg.mode == "lockstep"
+            else None
+        )
+        self._diag_pub = self.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS
+        )
+        self._effort_sub = self.create_subscription(
+            JointState, topics.EFFORT_COMMAND, self._on_effort, qos.stream_qos(depth=depth)
+        )
+        self.create_timer(self.cfg.diagnostics_period_s, self.publish_diagnostics)
+        end = f"{self.cfg.end_time:g} s" if self.cfg.end_step else "none"
+        self.get_logger().info(
+            f"mode {self.cfg.mode}, dt {self.cfg.plant.dt:g} s x {self.cfg.plant.substeps} RK4, "
+            f"end time {end}, executor {self.cfg.executor}"
+        )
+
+    # -- efforts -------------------------------------------------------------
+    def _count(self, name: str) -> None:
+        with self._lock:
+            self.counters.add(name)
+
+    def _warn_throttled(self, kind: str, text: str) -> None:
+        """WARN at most once per ``log_throttle_s`` for each kind (the counters keep the rest)."""
+        now = time.monotonic()
+        if now - self._last_log.get(kind, -np.inf) >= self.cfg.log_throttle_s:
+            self._last_log[kind] = now
+            self.get_logger().warning(text)
+
+    def _on_effort(self, msg: JointState) -> None:
+        rx_ns = time.monotonic_ns()
+        self._count("efforts_received")
+        try:
+            tau = effort_array(msg, topics.ACTIVE_JOINT_NAMES, self._limit)
+        except ConversionError as exc:
+            self._count(f"rejected_{exc.reason}")
+            self._warn_throttled(exc.reason, f"effort rejected ({exc.reason}): {exc}")
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self.cfg.mode == "lockstep":
+            if stamp_ns != self._awaiting_ns or self._answer is not None:
+                self._count("rejected_stamp")
+                self._warn_throttled(
+                    "stamp",
+                    f"effort rejected (stamp): stamped {stamp_ns} ns, "
+                    f"awaiting the answer to the state at {self._awaiting_ns} ns",
+                )
+                return
+            self._answer = tau
+            return
+        with self._lock:
+            if stamp_ns < self._last_stamp_ns:
+                self.counters.add("late")
+            self._latest = _Effort(tau, stamp_ns, rx_ns)
+            self._fresh += 1
+
+    # -- states --------------------------------------------------------------
+    def _publish_state(self, stamp_ns: int, tau: np.ndarray) -> None:
+        m = self.sensors.measure(self.arm, tau)  # type: ignore[arg-type]  (duck-typed plant)
+        stamp = ns_to_stamp(stamp_ns)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(Clock(clock=stamp))
+        names = topics.JOINT_NAMES
+        self._motor_pub.publish(
+            make_joint_state(stamp, names, m.motor_position, m.motor_velocity, m.joint_effort)
+        )
+        self._joint_pub.publish(
+            make_joint_state(stamp, names, m.output_position, m.output_velocity, m.joint_effort)
+        )
+        with self._lock:
+            self._last_stamp_ns = stamp_ns
+            self.counters.add("states_published")
+
+    # -- diagnostics -----------------------------------------------------------
+    def publish_diagnostics(self) -> None:
+        with self._lock:
+            counts = self.counters.as_dict()
+        braked = self.cfg.mode == "realtime" and self.arm.braked
+        if braked and counts["safe_state_entries"] > 0:
+            level, message = diagnostics.ERROR, self._status_note
+        elif braked:
+            level, message = diagnostics.WARN, "brakes on, waiting for the first effort"
+        elif any(counts[f"rejected_{r}"] for r in REJECT_REASONS):
+            level, message = diagnostics.WARN, "running; some efforts were rejected"
+        else:
+            level, message = diagnostics.OK, "running"
+        values: dict[str, Any] = {
+            "mode": self.cfg.mode,
+            "sim_time_s": self._k * self.cfg.dt_ns * 1e-9,
+            "safe_state": braked,
+            **counts,
+        }
+        status = diagnostics.diagnostic_status(
+            f"{self.get_name()}: plant", level, message, values, HARDWARE_ID
+        )
+        self._diag_pub.publish(
+            diagnostics.diagnostic_array(self.get_clock().now().to_msg(), [status])
+        )
+
+    # -- lockstep --------------------------------------------------------------
+    def run_lockstep(self, executor: Any) -> int:
+        self._wait_for_peers(executor)
+        timeout = self.cfg.lockstep_timeout_s
+        end_step = self.cfg.end_step
+        while True:
+            stamp_ns = self._k * self.cfg.dt_ns  # integer ns: no drift
+            self._awaiting_ns, self._answer = stamp_ns, None
+            self._publish_state(stamp_ns, self._tau)
+            deadline = time.monotonic() + timeout
+            while self._answer is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    self.get_logger().error(
+                        f"lockstep: no effort answered the state at t = {stamp_ns * 1e-9:.3f} s "
+                        f"within {timeout:g} s; stopping"
+                    )
+                    self.publish_diagnostics()
+                    return EXIT_FAILURE
+                executor.spin_once(timeout_sec=min(remaining, 0.1))
+            self._tau = self._answer
+            self._count("efforts_applied")
+            if end_step and self._k >= end_step:
+                self.get_logger().info(f"end time {self.cfg.end_time:g} s reached")
+                self.publish_diagnostics()
+                return EXIT_OK
+            self.arm.step(self._tau)
+            self._k += 1
+            self._count("steps")
+
+    def _wait_for_peers(self, executor: Any) -> None:
+        """Until the effort publisher and enough state subscribers are matched (DDS level)."""
+        need = self.cfg.lockstep_min_subscribers
+        announced = False
+        while not (
+            self._effort_sub.get_publisher_count() >= 1
+            and self._joint_pub.get_subscription_count() >= need
+        ):
+            if not announced:
+                self.get_logger().info(
+                    f"lockstep: waiting for an effort_command publisher and {need} "
+                    "joint_states subscriber(s)"
+                )
+                announced = True
+            executor.spin_once(timeout_sec=0.05)
+
+    # -- realtime --------------------------------------------------------------
+    def run_realtime(self, executor: Any) -> int:
+        self.arm.engage()  # brakes on until the first effort
+        self._braked_since_ns = -1
+        done = threading.Event()
+        stop = threading.Event()
+        failure: list[BaseException] = []
+
+        def loop() -> None:
+            try:
+                self._realtime_loop(stop)
+            except BaseException as exc:  # reported by the main thread
+                failure.append(exc)
+            finally:
+                done.set()
+
+        thread = threading.Thread(target=loop, name="jem_plant_1khz", daemon=True)
+        thread.start()
+        try:
+            while not done.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            stop.set()
+            thread.join(timeout=1.0)
+        if failure:
+            raise failure[0]
+        self.publish_diagnostics()
+        return EXIT_OK
+
+    def _realtime_loop(self, stop: threading.Event) -> None:
+        period = self.cfg.dt_ns
+        timeout = self.cfg.effort_timeout_ns
+        zero = np.zeros(len(topics.ACTIVE_JOINT_NAMES))
+        deadline = time.monotonic_ns()
+        clock = self.get_clock()
+        while not stop.is_set() and self.context.ok():
+            now = time.monotonic_ns()
+            if now < deadline:
+                time.sleep((deadline - now) * 1e-9)
+            elif now - deadline > period:
+                self._count("overruns")
+                if now - deadline > RESYNC_PERIODS * period:
+                    deadline = now  # a stall (e.g. suspended): do not burst to catch up
+            if self._k > 0:
+                with self._lock:
+                    latest, fresh = self._latest, self._fresh
+                    self._fresh = 0
+                    if fresh == 0:
+                        self.counters.add("missing")
+                self._update_brakes(latest, time.monotonic_ns(), timeout)
+                tau = zero if self.arm.braked or latest is None else latest.tau
+                self.arm.step(tau)
+                self._tau = tau
+                with self._lock:
+                    self.counters.add("steps")
+                    if not self.arm.braked and fresh:
+                        self.counters.add("efforts_applied")
+            self._publish_state(clock.now().nanoseconds, self._tau)
+            if self.cfg.end_step and self._k >= self.cfg.end_step:
+                self.get_logger().info(f"end time {self.cfg.end_time:g} s reached")
+                return
+            self._k += 1
+            deadline += period
+
+    def _update_brakes(self, latest: _Effort | None, now_ns: int, timeout_ns: int) -> None:
+        """Safe state on a command timeout; release on an effort answering a braked state."""
+        silent = latest is None or now_ns - latest.rx_ns > timeout_ns
+        if not self.arm.braked:
+            if silent:
+                self.arm.engage()
+                self._braked_since_ns = self._last_stamp_ns
+                self._count("safe_state_entries")
+                self._status_note = (
+                    f"safe state: no valid effort for {timeout_ns * 1e-6:g} ms; "
+                    "zero torque, brakes on j4-j12"
+                )
+                self.get_logger().warning(self._status_note)
+            return
+        if (
+            not silent
+            and latest is not None
+            and self._braked_since_ns is not None
+            and latest.stamp_ns > self._braked_since_ns
+        ):
+            self.arm.release()
+            self.get_logger().info("fresh efforts: brakes released, torque control resumed")
+
+
+def _make_executor(kind: str, node: Node) -> Any:
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        executor = EventsExecutor(context=node.context)
+    else:
+        executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    return executor
+
+
+def run(options: argparse.Namespace | None, argv: list[str]) -> int:
+    """Body of ``jem_plant`` under :func:`jem_msgs_py.params.node_main`."""
+    node = PlantNode()
+    executor = _make_executor(node.cfg.executor, node)
+    try:
+        if node.cfg.mode == "lockstep":
+            return node.run_lockstep(executor)
+        return node.run_realtime(executor)
+    finally:
+        executor.shutdown(timeout_sec=0.5)
+        node.destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``jem_plant``."""
+    return node_main(topics.PLANT_NODE, PLANT_SPECS, DESCRIPTION, run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

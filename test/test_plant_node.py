@@ -1,0 +1,175 @@
+"""The plant node ``jem_plant`` against a fake controller (an in-process peer).
+
+Lockstep: stamps exactly 1 ms apart in sim time, no step without the answering
+effort, junk efforts rejected and counted while the plant keeps running, exit 0
+at end_time. Realtime: the safe state engages after the effort timeout and
+releases on fresh efforts.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import signal
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from jem_msgs_py import qos
+from jem_msgs_py.convert import make_joint_state, stamp_to_ns
+from jem_msgs_py.diagnostics import ERROR, level_of, status_values
+from jem_msgs_py.topics import ACTIVE_JOINT_NAMES, JOINT_NAMES
+
+pytestmark = pytest.mark.ros
+
+DT_NS = 1_000_000
+STATUS = "jem_plant: plant"
+
+
+class FakeController:
+    """Subscribes the plant's outputs; answers each state when ``answering`` is set."""
+
+    def __init__(self, peer, tau: np.ndarray | None = None) -> None:
+        self.peer = peer
+        self.tau = np.zeros(9) if tau is None else tau
+        self.answering = False
+        self.states: list[JointState] = []
+        self.motor = peer.subscribe(JointState, "/jem/motor_states", qos.STATE_QOS)
+        self.clock = peer.subscribe(Clock, "/clock", qos.CLOCK_QOS)
+        self.diagnostics = peer.subscribe(DiagnosticArray, "/diagnostics", qos.DIAGNOSTICS_QOS)
+        self.pub = peer.publisher(JointState, "/jem/effort_command", qos.COMMAND_QOS)
+        peer.node.create_subscription(
+            JointState, "/jem/joint_states", self._on_state, qos.STATE_QOS
+        )
+
+    def _on_state(self, msg: JointState) -> None:
+        self.states.append(msg)
+        if self.answering:
+            self.answer(msg.header.stamp)
+
+    def answer(self, stamp, effort=None, names=ACTIVE_JOINT_NAMES) -> None:
+        msg = make_joint_state(stamp, names)
+        msg.effort = [float(x) for x in (self.tau if effort is None else effort)]
+        self.pub.publish(msg)
+
+    def latest_status(self) -> dict[str, str] | None:
+        for msg in reversed(self.diagnostics):
+            values = status_values(msg, STATUS)
+            if values is not None:
+                return values
+        return None
+
+    def wait_status(self, predicate, timeout: float = 10.0) -> dict[str, str]:
+        ok = self.peer.spin_until(
+            lambda: (s := self.latest_status()) is not None and predicate(s), timeout
+        )
+        assert ok, f"diagnostics never satisfied the condition; last: {self.latest_status()}"
+        return self.latest_status()
+
+
+def _start(run_node, params_file, **params):
+    path = params_file("jem_plant", {"diagnostics_period_s": 0.2, **params})
+    return run_node("jem_plant", "--ros-args", "--params-file", str(path))
+
+
+def test_lockstep_waits_for_each_effort_and_stamps_1ms_apart(run_node, params_file, ros_peer):
+    ctl = FakeController(ros_peer, tau=np.full(9, 0.5))
+    plant = _start(run_node, params_file, mode="lockstep", lockstep_timeout_s=30.0)
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 1, 20), plant.stderr()
+    # Without an answer the plant does not advance: state 0 stays the only one.
+    ros_peer.spin_for(1.0)
+    assert len(ctl.states) == 1
+    assert stamp_to_ns(ctl.states[0].header.stamp) == 0
+    ctl.answering = True
+    ctl.answer(ctl.states[0].header.stamp)
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 200, 20), plant.stderr()
+    ctl.answering = False
+    ros_peer.spin_for(0.3)  # the last answer's state arrives, then nothing more
+    n = len(ctl.states)
+    stamps = [stamp_to_ns(m.header.stamp) for m in ctl.states]
+    assert stamps == [k * DT_NS for k in range(n)]  # sim time, exactly 1 ms apart
+    assert [stamp_to_ns(c.clock) for c in ctl.clock] == stamps
+    assert [stamp_to_ns(m.header.stamp) for m in ctl.motor] == stamps
+    # Wire content: names j1..j12, the held torque of the previous step on j4..j12.
+    last = ctl.states[-1]
+    assert list(last.name) == list(JOINT_NAMES)
+    assert list(last.effort)[3:] == [0.5] * 9
+    assert list(ctl.states[0].effort)[3:] == [0.0] * 9
+    motor = ctl.motor[-1]
+    assert list(motor.velocity)[:3] == [0.0] * 3  # motor side of j1-j3 is held
+    assert list(motor.position)[3:] == list(last.position)[3:]  # rigid j4-j12
+    assert plant.alive()
+    rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
+    assert rc == 0, plant.stderr()
+
+
+def test_lockstep_rejects_and_counts_junk_while_running(run_node, params_file, ros_peer):
+    ctl = FakeController(ros_peer, tau=np.full(9, 1.0))
+    plant = _start(run_node, params_file, mode="lockstep", end_time=0.1, log_throttle_s=0.0)
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 1, 20), plant.stderr()
+    s0 = ctl.states[0].header.stamp
+    nine = np.zeros(9)
+    ctl.answer(s0, effort=[math.nan, *nine[1:]])
+    ctl.answer(s0, effort=[*nine[:8], math.inf])
+    ctl.answer(s0, effort=nine, names=("j3", *ACTIVE_JOINT_NAMES[1:]))
+    ctl.answer(s0, effort=nine[:8], names=ACTIVE_JOINT_NAMES[:8])
+    ctl.answer(s0, effort=[*nine[:8], 1e6])
+    ctl.answer(s0, effort=[])
+    ctl.answer(type(s0)(sec=0, nanosec=DT_NS), effort=nine)  # answers no published state
+    ctl.answer(s0)  # the valid one, last
+    ctl.answering = True
+    status = ctl.wait_status(lambda s: int(s["steps"]) >= 100, timeout=30)
+    for reason in ("nan", "inf", "names", "count", "limit", "missing", "stamp"):
+        assert int(status[f"rejected_{reason}"]) >= 1, (reason, status)
+    assert int(status["efforts_applied"]) == 101  # states 0..100, each answered once
+    # Junk was never applied: state 1 reports the valid torque held over step 0.
+    assert list(ctl.states[1].effort)[3:] == [1.0] * 9
+    assert plant.wait(timeout=10) == 0  # end_time 0.1 s reached
+    assert len(ctl.states) == 101
+    assert "effort rejected (nan)" in plant.stderr() and "Traceback" not in plant.stderr()
+
+
+def test_lockstep_timeout_exits_1(run_node, params_file, ros_peer):
+    ctl = FakeController(ros_peer)
+    plant = _start(run_node, params_file, mode="lockstep", lockstep_timeout_s=0.5)
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 1, 20), plant.stderr()
+    assert plant.wait(timeout=10) == 1
+    assert "no effort answered the state at t = 0.000 s" in plant.stderr()
+
+
+@pytest.mark.parametrize("executor", ["single_threaded", "events"])
+def test_realtime_safe_state_engages_and_releases(run_node, params_file, ros_peer, executor):
+    ctl = FakeController(ros_peer)
+    plant = _start(
+        run_node, params_file, mode="realtime", effort_timeout_ms=100.0, executor=executor
+    )
+    # Starts braked (no command yet), then fresh efforts release the brakes.
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 10, 20), plant.stderr()
+    ctl.answering = True
+    ctl.wait_status(lambda s: s["safe_state"] == "false" and int(s["efforts_applied"]) > 50)
+    assert "brakes released" in plant.stderr()
+    # Silence: after 100 ms the plant brakes and says so.
+    ctl.answering = False
+    status = ctl.wait_status(lambda s: s["safe_state"] == "true")
+    assert int(status["safe_state_entries"]) == 1 and int(status["missing"]) > 0
+    last = [d for d in ctl.diagnostics if status_values(d, STATUS)][-1]
+    assert level_of(last.status[0]) == ERROR
+    assert "safe state: no valid effort for 100 ms" in plant.stderr()
+    n = len(ctl.states)
+    ros_peer.spin_for(0.2)
+    braked = ctl.states[n:]
+    assert braked, "the plant stopped publishing in the safe state"
+    for msg in braked:  # brakes hold j4..j12: zero velocity, constant angle
+        assert list(msg.velocity)[3:] == [0.0] * 9
+        assert list(msg.position)[3:] == list(braked[0].position)[3:]
+    # Fresh efforts release it.
+    ctl.answering = True
+    status = ctl.wait_status(lambda s: s["safe_state"] == "false")
+    assert int(status["safe_state_entries"]) == 1
+    stamps = [stamp_to_ns(m.header.stamp) for m in ctl.states]
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
+    assert rc == 0, plant.stderr()
