@@ -276,3 +276,10 @@ def test_bad_initial_state_is_refused(model):
         FlexibleJointPlant(
             model, PlantParams(damping_mini=np.zeros(8), torque_limit=np.zeros(8)), Q0
         )
+
+
+def test_params_compare_by_value():
+    assert PlantParams() == PlantParams()
+    assert hash(PlantParams()) == hash(PlantParams())
+    assert PlantParams() != PlantParams(dt=2e-3)
+    assert PlantParams() != PlantParams(stiffness=[8000, 8000, 8001])

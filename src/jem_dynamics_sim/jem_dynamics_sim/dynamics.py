@@ -39,7 +39,7 @@ entries.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 
 import numpy as np
@@ -67,7 +67,7 @@ def _vector(name: str, value: object, length: int | None) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PlantParams:
     """Physical and numerical parameters of the plant (defaults: paper section 5.1).
 
@@ -106,6 +106,17 @@ class PlantParams:
             raise ValueError(f"PlantParams.substeps: must be >= 1, got {self.substeps}")
         set_(self, "substeps", int(self.substeps))
         set_(self, "dt", float(self.dt))
+
+    def __eq__(self, other: object) -> bool:
+        """Field-wise, arrays by value (the generated __eq__ cannot compare arrays)."""
+        if not isinstance(other, PlantParams):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name)) for f in fields(self)
+        )
+
+    def __hash__(self) -> int:
+        return hash(tuple(np.asarray(getattr(self, f.name)).tobytes() for f in fields(self)))
 
     @classmethod
     def from_model(cls, model: pin.Model, **overrides: object) -> PlantParams:

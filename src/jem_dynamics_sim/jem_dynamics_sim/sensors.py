@@ -58,9 +58,9 @@ class SensorParams:
             object.__setattr__(self, name, float(value))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Measurement:
-    """One sample of all joint sensors, each (12,) in joint order j1..j12."""
+    """One sample of all joint sensors, each (12,) in joint order j1..j12 (compared by identity)."""
 
     output_position: np.ndarray  # [rad] output-side encoders
     output_velocity: np.ndarray  # [rad/s]
