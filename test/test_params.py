@@ -257,3 +257,19 @@ def test_node_main_help_lists_every_parameter(capsys) -> None:
     for spec in SPECS:
         assert f"  {spec.name} ({spec.type}, default" in out
     assert "range [1e-05, 0.1]" in out and "one of a, b" in out
+
+
+def test_interfaces_doc_parameter_tables_are_current() -> None:
+    """docs/interfaces.md lists each node's parameters as its ParamSpec list says."""
+    import importlib.util
+
+    from helpers import REPO_ROOT
+
+    path = REPO_ROOT / "docs" / "scripts" / "param_tables.py"
+    spec = importlib.util.spec_from_file_location("param_tables", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = module.DOC.read_text()
+    assert module.render(text) == text, "run docs/scripts/param_tables.py"
+    for node in module.SOURCES:
+        assert f"<!-- BEGIN params {node} -->" in text

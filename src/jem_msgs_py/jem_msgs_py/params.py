@@ -121,7 +121,7 @@ def _check_scalar_number(spec: ParamSpec, value: Any, integer: bool, where: str)
         low, high = spec.range
         if not low <= number <= high:
             raise ParamError(
-                f"parameter '{spec.name}'{where}: {number!r} is out of range [{low:g}, {high:g}]"
+                f"parameter '{spec.name}'{where}: {number!r} is out of range {_range_text(spec)}"
             )
     return number
 
@@ -194,12 +194,20 @@ def _ros_type(spec: ParamSpec) -> int:
     }[spec.type]
 
 
+def _range_text(spec: ParamSpec) -> str:
+    """``[low, high]``; integers in full (``2147483647``, not ``2.14748e+09``)."""
+    assert spec.range is not None
+    if spec.type in ("integer", "integer_array"):
+        return f"[{int(spec.range[0])}, {int(spec.range[1])}]"
+    return f"[{spec.range[0]:g}, {spec.range[1]:g}]"
+
+
 def _constraints_text(spec: ParamSpec) -> str:
     parts = []
     if spec.length is not None:
         parts.append(f"length {spec.length}")
     if spec.range is not None:
-        parts.append(f"range [{spec.range[0]:g}, {spec.range[1]:g}]")
+        parts.append(f"range {_range_text(spec)}")
     if spec.choices is not None:
         parts.append("one of " + ", ".join(spec.choices))
     if spec.type in ("double", "double_array"):
