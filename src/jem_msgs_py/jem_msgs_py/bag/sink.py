@@ -1,0 +1,181 @@
+"""The recorder's writing side: a queue, a writer thread and the log-time rule.
+
+The ROS callbacks only append ``(topic, cdr_bytes, receive_ns)`` to a queue;
+one thread takes them off, gives each its log time and writes it
+(:class:`.writer.BagWriter`, which closes a chunk at least every
+``flush_period_s``). The executor thread never waits on compression or disk.
+
+Log time (``time_source``):
+
+- ``"header"`` (sim time, the default): a message whose type starts with a
+  ``std_msgs/Header`` or a ``builtin_interfaces/Time`` (``rosgraph_msgs/Clock``)
+  is logged at that stamp, read straight from the CDR bytes (offset 4:
+  ``int32 sec``, ``uint32 nanosec`` after the 4-byte encapsulation header).
+  An unstamped message (``std_msgs/String`` mode, ``Float64MultiArray``
+  status) takes the newest stamp received before it; one that arrives before
+  any stamped message waits and takes the first stamp. In a lockstep run this
+  is the sim time of the step (the plant stamps state k with t_k, the
+  controller answers with the same stamp), independent of wall-clock jitter.
+- ``"receive"``: the wall-clock time rmw received the sample, as ``ros2 bag
+  record`` without ``--use-sim-time``; the publish time is then the
+  publisher's source timestamp (rosbag2's ``send_timestamp``).
+
+With ``"header"`` the publish time is written equal to the log time.
+"""
+
+from __future__ import annotations
+
+import queue
+import struct
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from jem_msgs_py.bag import schemas
+from jem_msgs_py.bag.writer import BagWriter
+
+_STOP = object()
+_STAMP = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
+_STAMP_TYPES = (
+    "std_msgs/Header",
+    "std_msgs/msg/Header",
+    "builtin_interfaces/Time",
+    "builtin_interfaces/msg/Time",
+)
+
+
+def is_stamped_type(msg_type: str) -> bool:
+    """Whether the first field of ``msg_type`` is a Header or a Time (its stamp leads the CDR)."""
+    try:
+        text = schemas.msg_text(msg_type)
+    except schemas.SchemaError:
+        return False
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if "=" in line:
+            continue  # a constant, not a field
+        first_type = line.split()[0]
+        return first_type in _STAMP_TYPES or (
+            "/" not in first_type
+            and f"{schemas.split_type(msg_type)[0]}/{first_type}" in _STAMP_TYPES
+        )
+    return False
+
+
+def cdr_stamp_ns(data: bytes) -> int | None:
+    """The leading ``builtin_interfaces/Time`` of a CDR message, in ns (None if malformed)."""
+    if len(data) < 12:
+        return None
+    little = data[1] & 1  # encapsulation kind: 0x0001 CDR_LE, 0x0000 CDR_BE
+    sec, nanosec = (_STAMP if little else _STAMP_BE).unpack_from(data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+@dataclass(frozen=True)
+class TopicDecl:
+    topic: str
+    msg_type: str
+    offers: list[dict[str, Any]]
+    type_hash: str
+
+
+class RecordingSink:
+    """Queue + writer thread around a :class:`BagWriter` (see the module docstring)."""
+
+    def __init__(self, writer: BagWriter, time_source: str = "header") -> None:
+        if time_source not in ("header", "receive"):
+            raise ValueError(f"time_source {time_source!r} is not 'header' or 'receive'")
+        self.writer = writer
+        self.time_source = time_source
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._stamped: dict[str, bool] = {}
+        self._latest_stamp: int | None = None
+        self._waiting: list[tuple[str, bytes, int, int | None]] = []  # unstamped, before any stamp
+        self.error: str | None = None
+        self.written = 0
+        self.max_backlog = 0
+        self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
+        self._thread.start()
+
+    # -- called from the executor thread (cheap) ----------------------------------------------
+
+    def declare(self, topic: str, msg_type: str, offers: list[dict[str, Any]], type_hash: str):
+        self._queue.put(TopicDecl(topic, msg_type, offers, type_hash))
+
+    def put(self, topic: str, data: bytes, receive_ns: int, source_ns: int | None = None) -> None:
+        """Queue one sample; ``receive_ns``/``source_ns``: rmw's wall-clock times [ns]."""
+        self._queue.put((topic, data, receive_ns, source_ns))
+
+    def backlog(self) -> int:
+        return self._queue.qsize()
+
+    def close(self, timeout: float = 30.0) -> None:
+        """Write everything queued, finish the bag (summary, metadata.yaml)."""
+        self._queue.put(_STOP)
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            self.error = self.error or "writer thread did not finish in time"
+        if self.error is None:
+            self.writer.close()
+
+    # -- writer thread ------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                break
+            if self.error is not None:
+                continue  # keep draining so producers never block; the error is reported
+            try:
+                if isinstance(item, TopicDecl):
+                    self.writer.add_topic(
+                        item.topic, item.msg_type, item.offers, type_hash=item.type_hash or None
+                    )
+                    self._stamped[item.topic] = is_stamped_type(item.msg_type)
+                else:
+                    self._write(*item)
+            except Exception as exc:  # the node reports it and stops
+                self.error = f"{type(exc).__name__}: {exc}"
+            backlog = self._queue.qsize()
+            if backlog > self.max_backlog:
+                self.max_backlog = backlog
+        try:
+            for topic, data, receive_ns, _ in self._waiting:  # no stamp ever came
+                self.writer.write(topic, data, receive_ns)
+                self.written += 1
+            self._waiting.clear()
+        except Exception as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _write(self, topic: str, data: bytes, receive_ns: int, source_ns: int | None) -> None:
+        if self.time_source == "receive":
+            self.writer.write(topic, data, receive_ns, source_ns)
+            self.written += 1
+            return
+        stamp = cdr_stamp_ns(data) if self._stamped.get(topic, False) else None
+        if stamp is not None:
+            if self._latest_stamp is None and self._waiting:
+                for w_topic, w_data, _, _ in self._waiting:
+                    self.writer.write(w_topic, w_data, stamp)
+                    self.written += 1
+                self._waiting.clear()
+            if self._latest_stamp is None or stamp > self._latest_stamp:
+                self._latest_stamp = stamp
+            self.writer.write(topic, data, stamp)
+        elif self._latest_stamp is not None:
+            self.writer.write(topic, data, self._latest_stamp)
+        else:
+            self._waiting.append((topic, data, receive_ns, source_ns))
+            return
+        self.written += 1
+
+
+def now_ns() -> int:
+    return time.time_ns()

@@ -1,0 +1,386 @@
+"""``jem_recorder``: records topics to a rosbag2-layout MCAP bag (``<output>/<name>_0.mcap``).
+
+Thin ROS adapter around :mod:`jem_msgs_py.bag`: raw subscriptions hand the
+CDR bytes rmw received to a :class:`~jem_msgs_py.bag.sink.RecordingSink`
+(queue + writer thread), so payloads are stored as received, never
+re-encoded, and the executor thread never waits for compression or disk.
+
+Which topics: ``topics``, names or patterns (default ``/jem/**``,
+``/diagnostics``, ``/clock``), minus those matching ``exclude_regex``.
+The wire-contract topics (known types and QoS) are subscribed at start-up,
+before their publishers exist, so a lockstep plant that waits for its
+subscribers loses nothing; others are found by graph discovery every
+``discovery_period_s``. QoS follows ``ros2 bag record``: reliable if every
+publisher offers reliable, transient local if every publisher offers it
+(latched ``/jem/controller/mode``), else best effort / volatile; a
+subscription is re-created when the publishers' offers change that answer.
+The channel records the publishers' offered profiles and type hash.
+
+SIGINT/SIGTERM: the queue is drained, the file finished (summary, metadata
+record) and ``metadata.yaml`` written; exit 0. A SIGKILL leaves every chunk
+closed so far readable (``jem_bag reindex`` restores the rest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from jem_msgs_py import qos as wire_qos
+from jem_msgs_py import topics as wire
+from jem_msgs_py.bag import metadata as md
+from jem_msgs_py.bag import schemas
+from jem_msgs_py.bag.errors import BagError
+from jem_msgs_py.bag.select import TopicSelector
+from jem_msgs_py.bag.sink import RecordingSink
+from jem_msgs_py.bag.writer import BagWriter
+from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_main
+
+DEFAULT_TOPICS = ("/jem/**", "/diagnostics", "/clock")
+STREAM_DEPTH = wire_qos.STREAM_DEPTH  # [messages] subscription history: 1 s at 1 kHz
+DRAIN_LIMIT = 256  # [messages] taken per wake-up before other topics get their turn
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "output",
+        "string",
+        "",
+        "bag folder to write (its name is the bag name: <output>/<name>_0.mcap); "
+        "empty: bags/jem_<UTC date>_<time>",
+    ),
+    ParamSpec("overwrite", "bool", False, "replace a bag already in the output folder"),
+    ParamSpec(
+        "topics",
+        "string_array",
+        list(DEFAULT_TOPICS),
+        "topics to record: fully qualified names or patterns ('*' one name token, "
+        "'**' any number of tokens)",
+    ),
+    ParamSpec("exclude_regex", "string", "", "topics never recorded (empty: none)"),
+    ParamSpec(
+        "contract_topics",
+        "bool",
+        True,
+        "subscribe the wire-contract topics at start-up with their known types and QoS, "
+        "before their publishers appear (nothing lost at the start of a lockstep run)",
+    ),
+    ParamSpec(
+        "discovery_period_s",
+        "double",
+        0.5,
+        "period of the graph scan for new topics and changed QoS offers [s]",
+        range=(0.05, 60.0),
+    ),
+    ParamSpec(
+        "time_source",
+        "string",
+        "header",
+        "log time: 'header' = message stamp (sim time in lockstep runs; unstamped messages "
+        "take the newest stamp), 'receive' = wall-clock receive time",
+        choices=("header", "receive"),
+    ),
+    ParamSpec(
+        "flush_period_s",
+        "double",
+        0.25,
+        "close the open chunk at least this often [s]: the most a SIGKILL can lose",
+        range=(0.01, 10.0),
+    ),
+    ParamSpec(
+        "chunk_size",
+        "integer",
+        1048576,
+        "uncompressed chunk size that closes a chunk early [bytes]",
+        range=(4096, 1 << 30),
+    ),
+    ParamSpec("compression", "string", "zstd", "chunk compression", choices=("zstd", "none")),
+)
+
+DESCRIPTION = (
+    "Record topics to a rosbag2-compatible MCAP bag (ros2 bag info/play and Foxglove open it)."
+)
+
+
+def _times(info: Any) -> tuple[int, int]:
+    """(receive, source) wall-clock times [ns] of a sample, as rmw stamped it."""
+    try:
+        return int(info["received_timestamp"]), int(info["source_timestamp"])
+    except (TypeError, KeyError, ValueError):
+        now = time.time_ns()
+        return now, now
+
+
+def contract_topics(namespace: str = wire.DEFAULT_NAMESPACE) -> dict[str, tuple[str, Any]]:
+    """Fully qualified wire-contract topic -> (type, QoS its publishers offer)."""
+    table = {
+        wire.JOINT_STATES: ("sensor_msgs/msg/JointState", wire_qos.STATE_QOS),
+        wire.MOTOR_STATES: ("sensor_msgs/msg/JointState", wire_qos.STATE_QOS),
+        wire.EFFORT_COMMAND: ("sensor_msgs/msg/JointState", wire_qos.COMMAND_QOS),
+        wire.EE_POSE: ("geometry_msgs/msg/PoseStamped", wire_qos.CONTROLLER_OUTPUT_QOS),
+        wire.EE_POSE_DESIRED: ("geometry_msgs/msg/PoseStamped", wire_qos.CONTROLLER_OUTPUT_QOS),
+        wire.MOMENTUM: ("geometry_msgs/msg/Vector3Stamped", wire_qos.CONTROLLER_OUTPUT_QOS),
+        wire.STATUS: ("std_msgs/msg/Float64MultiArray", wire_qos.CONTROLLER_OUTPUT_QOS),
+        wire.MODE: ("std_msgs/msg/String", wire_qos.MODE_QOS),
+        wire.CLOCK: ("rosgraph_msgs/msg/Clock", wire_qos.CLOCK_QOS),
+        wire.DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", wire_qos.DIAGNOSTICS_QOS),
+    }
+    return {wire.resolve(name, namespace): value for name, value in table.items()}
+
+
+def default_output() -> Path:
+    return Path("bags") / datetime.now(timezone.utc).strftime("jem_%Y%m%d_%H%M%S")
+
+
+def adapt_qos(offers: Sequence[Any], fallback: Any | None = None) -> Any:
+    """The subscription QoS of ``ros2 bag record`` for the publishers' ``offers``."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    if not offers:
+        if fallback is not None:
+            return fallback
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH)
+    reliable = all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    depth = max([STREAM_DEPTH, *[int(o.depth) for o in offers]])
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+class Recorder:
+    """The node's logic: subscriptions, discovery, hand-off to the sink."""
+
+    def __init__(self, node: Any, params: dict[str, Any]) -> None:
+        self.node = node
+        self.log = node.get_logger()
+        try:
+            self.selector = TopicSelector(params["topics"], params["exclude_regex"])
+        except ValueError as exc:
+            raise ParamError(f"parameter 'topics'/'exclude_regex': {exc}") from None
+        output = Path(params["output"]) if params["output"] else default_output()
+        try:
+            writer = BagWriter(
+                output.parent,
+                output.name,
+                overwrite=params["overwrite"],
+                chunk_size=params["chunk_size"],
+                flush_period_s=params["flush_period_s"],
+                compression=params["compression"],
+            )
+        except BagError as exc:
+            raise ParamError(f"parameter 'output': {exc}") from None
+        self.bag_dir = writer.bag_dir
+        self.sink = RecordingSink(writer, params["time_source"])
+        self._subs: dict[str, Any] = {}  # topic -> subscription
+        self._sub_qos: dict[str, Any] = {}
+        self._types: dict[str, str] = {}
+        self._declared: set[str] = set()
+        self._warned: set[str] = set()
+        self._received: dict[str, int] = {}
+        if params["contract_topics"]:
+            for name, (msg_type, profile) in contract_topics().items():
+                if self.selector.wants(name):
+                    self._subscribe(name, msg_type, profile)
+        self.discover()
+        self.timer = node.create_timer(params["discovery_period_s"], self.discover)
+        self.log.info(
+            f"recording to {writer.mcap_path} ({len(self._subs)} topics subscribed so far)"
+        )
+
+    # -- graph --------------------------------------------------------------------------------
+
+    def _offers(self, name: str) -> list[Any]:
+        return [info.qos_profile for info in self.node.get_publishers_info_by_topic(name)]
+
+    def discover(self) -> None:
+        for name, types in self.node.get_topic_names_and_types():
+            if not self.selector.wants(name):
+                continue
+            if len(types) != 1:
+                self._warn_once(name, f"{name}: several types {types}, not recorded")
+                continue
+            msg_type = types[0]
+            if name in self._subs:
+                if self._types[name] != msg_type:
+                    self._warn_once(name, f"{name}: type changed to {msg_type}, not followed")
+                    continue
+                offers = self._offers(name)
+                if offers:
+                    wanted = adapt_qos(offers)
+                    have = self._sub_qos[name]
+                    if (wanted.reliability, wanted.durability) != (
+                        have.reliability,
+                        have.durability,
+                    ):
+                        self.log.warning(
+                            f"{name}: publishers offer {wanted.reliability.name.lower()}/"
+                            f"{wanted.durability.name.lower()}; re-subscribing"
+                        )
+                        self.node.destroy_subscription(self._subs.pop(name))
+                        self._subscribe(name, msg_type, wanted)
+                continue
+            self._subscribe(name, msg_type, adapt_qos(self._offers(name)))
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.log.warning(text)
+
+    def _subscribe(self, name: str, msg_type: str, profile: Any) -> None:
+        try:
+            cls = schemas.message_class(msg_type)
+            schemas.full_definition(msg_type)
+        except schemas.SchemaError as exc:
+            self._warn_once(name, f"{name}: {exc}; not recorded")
+            return
+        from rclpy.qos import QoSProfile
+
+        profile = QoSProfile(
+            history=profile.history,
+            depth=max(int(profile.depth), STREAM_DEPTH),
+            reliability=profile.reliability,
+            durability=profile.durability,
+        )
+        self._types[name] = schemas.normalize_type(msg_type)
+        self._sub_qos[name] = profile
+        self._subs[name] = self.node.create_subscription(
+            cls, name, self._callback(name), profile, raw=True
+        )
+
+    def _callback(self, name: str) -> Any:
+        """Raw callback that also drains what else is waiting on the same subscription.
+
+        One executor wake-up per message costs rclpy ~100 us (wait-set rebuild); at
+        several 1 kHz topics on a shared host that falls behind the publishers, and a
+        KEEP_LAST writer then overwrites unacknowledged samples. Taking every pending
+        sample in one wake-up (``take_message`` in a loop, as the executor itself does
+        once) keeps up with margin.
+        """
+        sink = self.sink
+        received = self._received
+        received[name] = received.get(name, 0)
+        subs = self._subs
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            if name not in self._declared:
+                self._declare(name)
+            sink.put(name, data, *_times(info))
+            n = 1
+            sub = subs.get(name)
+            if sub is not None:
+                with sub.handle:
+                    while n < DRAIN_LIMIT:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                        if taken is None:
+                            break
+                        sink.put(name, taken[0], *_times(taken[1]))
+                        n += 1
+            received[name] += n
+
+        return on_message
+
+    def _declare(self, name: str) -> None:
+        infos = self.node.get_publishers_info_by_topic(name)
+        offers = [md.qos_to_dict(i.qos_profile, unspecified_as_infinite=False) for i in infos]
+        type_hash = ""
+        for info in infos:
+            type_hash = schemas.format_type_hash(
+                info.topic_type_hash.version, info.topic_type_hash.value
+            )
+            if type_hash:
+                break
+        if not offers:  # the publisher left already: record what was subscribed
+            offers = [md.qos_to_dict(self._sub_qos[name])]
+        self.sink.declare(name, self._types[name], offers, type_hash)
+        self._declared.add(name)
+
+    # -- end ----------------------------------------------------------------------------------
+
+    def drain_all(self, quiet_s: float = 0.3, max_s: float = 5.0) -> None:
+        """Take every sample still waiting in the subscriptions (after the last spin).
+
+        Stops once nothing new arrived for ``quiet_s`` (reliable resends of the tail
+        come in within it), or after ``max_s``.
+        """
+        start = last = time.monotonic()
+        while time.monotonic() - last < quiet_s and time.monotonic() - start < max_s:
+            for name, sub in list(self._subs.items()):
+                n = 0
+                with sub.handle:
+                    while True:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                        if taken is None:
+                            break
+                        if name not in self._declared:
+                            self._declare(name)
+                        self.sink.put(name, taken[0], *_times(taken[1]))
+                        n += 1
+                if n:
+                    self._received[name] = self._received.get(name, 0) + n
+                    last = time.monotonic()
+            time.sleep(0.01)
+
+    def finish(self) -> int:
+        self.sink.close()
+        total = sum(self._received.values())
+        if self.sink.error is not None:
+            print(f"jem_recorder: bag {self.bag_dir}: {self.sink.error}", file=sys.stderr)
+            return 1
+        print(
+            f"jem_recorder: wrote {self.sink.written} of {total} received messages on "
+            f"{len(self._declared)} topics to {self.bag_dir} (max writer backlog "
+            f"{self.sink.max_backlog})",
+            file=sys.stderr,
+        )
+        return 0 if self.sink.written == total else 1
+
+
+def run(_options: argparse.Namespace | None, _argv: list[str]) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = rclpy.create_node(wire.RECORDER_NODE)
+    params = declare_parameters(node, SPECS)
+    recorder = Recorder(node, params)
+    # SingleThreadedExecutor: the EventsExecutor did not stop on SIGINT under this load
+    # (see rmw_fastrtps#890); the drain in the callback gives the throughput instead.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    # Our own SIGINT/SIGTERM handling instead of rclpy's (which shuts the context down at
+    # once): stop spinning, then take what DDS has delivered but nobody has taken yet.
+    stop = threading.Event()
+    wake = node.create_guard_condition(lambda: None)
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+        wake.trigger()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        recorder.drain_all()
+    finally:
+        code = recorder.finish()
+        executor.shutdown(timeout_sec=0.5)
+        node.destroy_node()
+    return code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return node_main(wire.RECORDER_NODE, SPECS, DESCRIPTION, run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
