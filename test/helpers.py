@@ -127,11 +127,13 @@ class NodeProcess:
         return self.proc.poll() is None
 
     def stdout(self) -> str:
-        self._out.flush()
+        if not self._out.closed:  # readable after wait()/stop() too
+            self._out.flush()
         return self._out_path.read_text()
 
     def stderr(self) -> str:
-        self._err.flush()
+        if not self._err.closed:
+            self._err.flush()
         return self._err_path.read_text()
 
     def wait_for_output(self, text: str, timeout: float = 10.0, stream: str = "stderr") -> bool:
