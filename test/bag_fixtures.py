@@ -104,3 +104,67 @@ def publish_run(peer: Any, steps: int, wait_subscribers: float = 15.0) -> Publis
             time.sleep(delay)
     peer.spin_for(0.5)  # reliable resends of the tail
     return sent
+
+
+def write_run_bag(parent: Any, name: str, steps: int = 400, amplitude: float = 0.01) -> Any:
+    """An offline bag shaped like a lockstep run (plant + controller topics, 1 kHz).
+
+    Known signals, so a test can check what is read back: deflection of joint 2 is
+    ``amplitude * sin(2 pi t)`` [rad], of joint 3 ``-amplitude * t``; det A = 1 - t;
+    measure = 2 - t; ee z = 0.1 t; position error 1e-4 t; orientation error 2e-4 t;
+    momentum z = 0.5 t; status is published on every step.
+    """
+    import math
+
+    from geometry_msgs.msg import Vector3Stamped
+
+    from jem_msgs_py import status as st
+    from jem_msgs_py.bag import BagWriter
+
+    topics = {
+        "/clock": ("rosgraph_msgs/msg/Clock", qos.CLOCK_QOS),
+        "/jem/joint_states": ("sensor_msgs/msg/JointState", qos.STATE_QOS),
+        "/jem/motor_states": ("sensor_msgs/msg/JointState", qos.STATE_QOS),
+        "/jem/controller/ee_pose": ("geometry_msgs/msg/PoseStamped", qos.CONTROLLER_OUTPUT_QOS),
+        "/jem/controller/momentum": (
+            "geometry_msgs/msg/Vector3Stamped",
+            qos.CONTROLLER_OUTPUT_QOS,
+        ),
+        "/jem/controller/status": ("std_msgs/msg/Float64MultiArray", qos.CONTROLLER_OUTPUT_QOS),
+        "/jem/controller/mode": ("std_msgs/msg/String", qos.MODE_QOS),
+    }
+    q0 = [0.1 * i for i in range(12)]
+    with BagWriter(parent, name) as writer:
+        for topic, (msg_type, profile) in topics.items():
+            writer.add_topic(topic, msg_type, profile)
+        writer.write_message("/jem/controller/mode", String(data="vsc"), 0)
+        for k in range(steps):
+            t = k * 1e-3
+            ns = k * DT_NS
+            writer.write_message("/clock", Clock(clock=stamp(k)), ns)
+            motor = JointState(name=JOINTS, position=list(q0))
+            motor.header.stamp = stamp(k)
+            out = JointState(name=JOINTS, position=list(q0))
+            out.header.stamp = stamp(k)
+            out.position[1] += amplitude * math.sin(2 * math.pi * t)
+            out.position[2] += -amplitude * t
+            writer.write_message("/jem/motor_states", motor, ns)
+            writer.write_message("/jem/joint_states", out, ns)
+            pose = PoseStamped()
+            pose.header.stamp = stamp(k)
+            pose.pose.position.z = 0.1 * t
+            pose.pose.orientation.w = 1.0
+            writer.write_message("/jem/controller/ee_pose", pose, ns)
+            mom = Vector3Stamped()
+            mom.header.stamp = stamp(k)
+            mom.vector.z = 0.5 * t
+            writer.write_message("/jem/controller/momentum", mom, ns)
+            data = [0.0] * st.SIZE
+            data[st.MODE] = 1.0
+            data[st.MEASURE] = 2.0 - t
+            data[st.DET_A] = 1.0 - t
+            data[st.EE_POS_ERROR] = 1e-4 * t
+            data[st.EE_ORI_ERROR] = 2e-4 * t
+            data[st.SIM_TIME] = t
+            writer.write_message("/jem/controller/status", Float64MultiArray(data=data), ns)
+    return writer.bag_dir

@@ -1,6 +1,7 @@
 """``jem_bag``: inspect and repair bags (``info``, ``reindex``), like ``ros2 bag``.
 
-    jem_bag info BAG       topics, types, counts, rates, duration, start/end
+    jem_bag info BAG       topics, types, counts, rates, duration, start/end; every
+                           chunk is read and CRC-checked (--no-check: summary only)
     jem_bag reindex BAG    rebuild summary and metadata.yaml of a damaged bag
 
 BAG is a bag folder (``<name>/`` with ``<name>_0.mcap``) or an ``.mcap`` file.
@@ -93,29 +94,33 @@ def _info_from_scan(result: ScanResult) -> str:
     )
 
 
-def cmd_info(bag: str) -> int:
+def cmd_info(bag: str, check: bool = True) -> int:
+    """Print the bag's summary; with ``check``, also read every chunk (CRC, decompression)."""
+    summary_text = None
     try:
         with BagReader(bag) as reader:
             size = reader.mcap_path.stat().st_size
-            print(
-                format_info(
-                    reader.mcap_path.name,
-                    size,
-                    reader.start_ns,
-                    reader.end_ns,
-                    reader.topics(),
-                    reader.header.library,
-                )
+            summary_text = format_info(
+                reader.mcap_path.name,
+                size,
+                reader.start_ns,
+                reader.end_ns,
+                reader.topics(),
+                reader.header.library,
             )
-        return 0
     except BagError:
-        pass
-    # No usable summary: report what a front-to-back read finds.
+        pass  # no usable summary: the scan below reports what is readable
+    if summary_text is not None and not check:
+        print(summary_text)
+        return 0
     try:
         result = scan(bag)
     except BagError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
+    if result.error is None and summary_text is not None:
+        print(summary_text)
+        return 0
     print(_info_from_scan(result))
     print(f"Status:            DAMAGED, {result.chunks} complete chunks readable")
     print(
@@ -158,6 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p_info = sub.add_parser("info", help="topics, types, counts, rates, duration")
     p_info.add_argument("bag", metavar="BAG", help="bag folder or .mcap file")
+    p_info.add_argument(
+        "--no-check",
+        action="store_true",
+        help="print the summary only; do not read every chunk to verify it",
+    )
     p_re = sub.add_parser("reindex", help="rebuild summary and metadata.yaml from what is readable")
     p_re.add_argument("bag", metavar="BAG", help="bag folder or .mcap file")
     p_re.add_argument(
@@ -170,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         if args.command == "info":
-            return cmd_info(args.bag)
+            return cmd_info(args.bag, check=not args.no_check)
         return cmd_reindex(args.bag, keep_damaged=not args.no_backup)
     except KeyboardInterrupt:
         return 130

@@ -93,7 +93,8 @@ class BagReader:
         except OSError as exc:
             raise BagError(f"{self.mcap_path}: cannot open: {exc.strerror}") from None
         try:
-            self._reader = make_reader(self._file)
+            # Chunk CRCs are checked as chunks are read: a flipped byte is an error, not data.
+            self._reader = make_reader(self._file, validate_crcs=True)
             self.header = self._reader.get_header()
             summary = self._reader.get_summary()
         except _READ_ERRORS as exc:
