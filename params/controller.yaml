@@ -32,4 +32,5 @@ jem_controller:
     urdf_path: ""                 # empty: the model shipped with jem_dynamics_sim
     use_motor_states: true        # pair each joint state with the motor state of its stamp
     state_timeout_ms: 500.0       # [ms] wall time without a state -> stop commanding (WARN)
+    wait_for_subscribers: 0       # hold the first state until each output has N subscribers
     executor: events              # events | single_threaded

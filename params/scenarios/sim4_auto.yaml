@@ -18,6 +18,7 @@ jem_plant:
     torque_limit: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0]
 jem_controller:
   ros__parameters:
+    wait_for_subscribers: 1       # the recorder: it records from the first state on
     law: mcc
     path:
       length_m: 3.0

@@ -14,6 +14,11 @@ lockstep), and these messages, all stamped t_k:
 
 Failure handling:
 
+- **Start of a recorded run**: with ``wait_for_subscribers`` = N > 0 the first
+  state is held until every 1 kHz output has N matched subscribers (the
+  recorder) and ``effort_command`` N + 1 (and the plant): a volatile topic
+  delivers nothing to a subscriber not matched yet, and the lockstep plant
+  only checks its own topics. The lockstep plant waits meanwhile.
 - An invalid state message (wrong names, NaN, ...) is rejected, counted and
   never used; a WARN names the reason (first one, then every 100th).
 - **Stale state**: no joint state for ``state_timeout_ms`` of wall time after the
@@ -164,6 +169,11 @@ class ControllerNode:
         self.timeout_s = self.values["state_timeout_ms"] * 1e-3
         n.create_timer(min(self.timeout_s / 4.0, 0.25), self._check_stale)
         n.create_timer(1.0, self._publish_health)
+        self.wait_for = int(self.values["wait_for_subscribers"])
+        self.outputs_ready = self.wait_for == 0
+        self._hold_timer = None
+        if not self.outputs_ready:  # re-checks the subscribers while a first state is held
+            self._hold_timer = n.create_timer(0.01, self._drain)
 
         self.controller: Any = None
         self.first_ns: int | None = None
@@ -221,8 +231,24 @@ class ControllerNode:
         self.motors[stamp_to_ns(msg.header.stamp)] = qm
         self._drain()
 
+    def _outputs_matched(self) -> bool:
+        """Every 1 kHz output has ``wait_for`` subscribers (the effort one more)."""
+        if not self.outputs_ready:
+            need = {t: self.wait_for for t in self.pub}
+            need[topics.EFFORT_COMMAND] += 1
+            self.outputs_ready = all(
+                self.pub[t].get_subscription_count() >= n for t, n in need.items()
+            )
+            if self.outputs_ready:
+                self.log.info(f"outputs matched ({self.wait_for} subscriber(s) each)")
+                if self._hold_timer is not None:
+                    self._hold_timer.cancel()
+        return self.outputs_ready
+
     def _drain(self) -> None:
         """Answer the states in stamp order once each has its motor state (when used)."""
+        if self.states and not self._outputs_matched():
+            return
         while self.states and self.exit_code is None:
             stamp = next(iter(self.states))
             if self.use_motor:
@@ -284,15 +310,15 @@ class ControllerNode:
 
     def _diverged(self, stamp: int, t: float, reason: str) -> None:
         self.log.error(f"divergence at t = {t:.3f} s: {reason}; commanding stopped")
-        self.diag_pub.publish(
-            diagnostic(stamp, 2, reason, {"t_s": f"{t:.3f}"})
-        )
+        self.diag_pub.publish(diagnostic(stamp, 2, reason, {"t_s": f"{t:.3f}"}))
         self.exit_code = EXIT_DIVERGED
 
     # -- timers ---------------------------------------------------------------------------
 
     def _check_stale(self) -> None:
         if self.last_state_wall is None or self.stale or self.exit_code is not None:
+            return
+        if not self.outputs_ready:  # the first state is held on purpose, the plant waits
             return
         age = time.monotonic() - self.last_state_wall
         if age > self.timeout_s:

@@ -216,6 +216,14 @@ SPECS: tuple[ParamSpec, ...] = (
         range=(1.0, 1e6),
     ),
     ParamSpec(
+        "wait_for_subscribers",
+        "integer",
+        0,
+        "before answering the first state, wait until every 1 kHz output has this many "
+        "matched subscribers (effort_command one more: the plant); 0: answer at once",
+        range=(0, 100),
+    ),
+    ParamSpec(
         "executor",
         "string",
         "events",

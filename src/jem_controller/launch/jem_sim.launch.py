@@ -34,7 +34,7 @@ def generate_launch_description():
         executable="jem_recorder",
         name="jem_recorder",
         namespace="jem",
-        parameters=[scenario, {"output": bag}],
+        parameters=[scenario, {"output": bag, "overwrite": True}],
         output="screen",
     )
     controller = Node(
@@ -42,7 +42,7 @@ def generate_launch_description():
         executable="jem_controller",
         name="jem_controller",
         namespace="jem",
-        parameters=[scenario],
+        parameters=[scenario, {"wait_for_subscribers": 1}],
         output="screen",
     )
     plant = Node(

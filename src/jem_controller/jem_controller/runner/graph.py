@@ -14,8 +14,10 @@ Run order and the end of a run:
    :data:`~jem_controller.controller_node.EXIT_DIVERGED` at a detected divergence
    -> diverged; any other exit of a node -> failed;
 3. stop what still runs in the order plant, controller, recorder (each with
-   SIGINT, SIGTERM, SIGKILL after timeouts, to its whole process group), the
-   recorder after a short drain so it writes every message still in flight.
+   SIGINT, SIGTERM, SIGKILL after timeouts, to its whole process group); before
+   the controller a short drain (``drain_s``), because reliable samples that the
+   recorder has not acknowledged yet die with their publisher. The recorder,
+   stopped last, writes its queue and closes the bag.
 
 Ctrl-C (or SIGTERM) of ``jem_sim`` stops the nodes the same way.
 """
@@ -39,6 +41,8 @@ EXIT_DIVERGED = 3
 
 # Parameters the runner sets on the command line (they belong to the run).
 PLANT_OVERRIDES = {"mode": "lockstep", "lockstep_min_subscribers": 2}
+# The recorder must match the controller's outputs before the first state is answered.
+CONTROLLER_OVERRIDES = {"wait_for_subscribers": 1}
 PLANT_END_TIME = "end_time"
 RECORDER_OUTPUT = "output"  # the bag folder; the file inside is <folder name>_0.mcap
 
@@ -77,6 +81,8 @@ def node_argv(node: str, scenario: Scenario, bag_dir: Path, end_time: float | No
         overrides.update(PLANT_OVERRIDES)
         if end_time is not None:
             overrides[PLANT_END_TIME] = end_time
+    elif node == CONTROLLER_NODE:
+        overrides.update(CONTROLLER_OVERRIDES)
     elif node == RECORDER_NODE:
         overrides[RECORDER_OUTPUT] = str(bag_dir)
         overrides["overwrite"] = True
@@ -131,6 +137,11 @@ class ClockProgress:
         self._executor.shutdown()
         self._node.destroy_node()
         self._rclpy.shutdown(context=self._context)
+
+
+def recorder_alive(procs: dict[str, ManagedProcess]) -> bool:
+    rec = procs.get(RECORDER_NODE)
+    return rec is not None and rec.poll() is None
 
 
 def _raise_interrupted(signum: int, frame: object) -> None:
@@ -218,8 +229,10 @@ def run_graph(
                 proc = procs.get(node)
                 if proc is None:
                     continue
-                if node == RECORDER_NODE and proc.poll() is None:
-                    time.sleep(drain_s)  # messages still in flight reach the bag
+                if node == CONTROLLER_NODE and recorder_alive(procs):
+                    # Reliable samples not yet acknowledged die with their publisher:
+                    # give the recorder time to take what the nodes sent last.
+                    time.sleep(drain_s)
                 proc.stop(stop_timeouts_s)
                 result.exit_codes[node] = proc.returncode
         finally:
