@@ -1,0 +1,128 @@
+"""The paper's qualitative results (section 5.2), full 40 s runs of every scenario.
+
+Each scenario runs offline through ``jem_sim run`` (the same plant and controller
+code as the ROS graph, bitwise: test_sim_equivalence.py); its outcome is read
+from ``summary.json`` and the bag. One scenario also runs through the ROS graph
+end to end. The expected outcomes are the paper's:
+
+- Sim 1 (rmc, 1 m) destabilises at an algorithmic singularity of rmc (paper ~10 s);
+- Sim 2 (vsc, 1 m) passes it with small deflections and errors;
+- Sim 3 (vsc, 3 m) meets the algorithmic singularity of vsc and fails (paper ~15 s);
+- Sim 4 (mcc between 8 s and 15 s, 3 m) passes it and completes the path;
+- sim4_auto does the same with automatic switching.
+
+Marked ``slow``: minutes per scenario on a shared machine (``-m "not slow"`` skips them).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from helpers import PARAMS_DIR, ros_env, run_cli
+
+from jem_msgs_py import topics
+from jem_msgs_py.bag import BagReader
+
+pytestmark = pytest.mark.slow
+
+END_STEPS = 40_001  # states k = 0 .. 40000 (40 s at 1 ms)
+SMALL_DEFLECTION_RAD = 0.01  # "not so significant" (paper Fig. 4 a-b: a few 1e-3 rad)
+SMALL_EE_ERROR_M = 1e-3  # "quite small" (paper Fig. 4 e)
+
+# scenario -> (completes, window of the divergence time [s] when it does not)
+EXPECTED: dict[str, tuple[bool, tuple[float, float] | None]] = {
+    "sim1": (False, (1.0, 20.0)),
+    "sim2": (True, None),
+    "sim3": (False, (5.0, 40.0)),
+    "sim4": (True, None),
+    "sim4_auto": (True, None),
+}
+
+
+def _run(name: str, out: Path, *extra: str, env: dict[str, str] | None = None) -> dict[str, Any]:
+    res = run_cli(
+        "jem_sim",
+        "run",
+        str(PARAMS_DIR / "scenarios" / f"{name}.yaml"),
+        "--out",
+        str(out),
+        "--quiet",
+        *extra,
+        env=env,
+        timeout=1800,
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    expected_rc = 0 if summary["completed"] else 3
+    assert res.returncode == expected_rc, (res.returncode, res.stderr, summary)
+    return summary
+
+
+def _counts(bag: Path) -> dict[str, int]:
+    with BagReader(bag) as reader:
+        return {t: i.message_count for t, i in reader.topics().items()}
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_paper_outcome_offline(name: str, tmp_path: Path) -> None:
+    out = tmp_path / name
+    s = _run(name, out, "--offline")
+    completes, window = EXPECTED[name]
+    assert s["scenario"] == name
+    assert s["completed"] is completes, s
+    counts = _counts(out)
+    assert counts[topics.resolve(topics.JOINT_STATES)] == s["steps"]
+    assert counts[topics.resolve(topics.STATUS)] == s["steps"]
+    if completes:
+        assert s["diverged_at"] is None and s["steps"] == END_STEPS
+        assert s["path_progress"] == pytest.approx(1.0)
+        assert s["max_ee_pos_error_m"] < SMALL_EE_ERROR_M, s
+        assert max(s["max_deflection_rad"]) < SMALL_DEFLECTION_RAD, s
+        assert counts[topics.resolve(topics.EFFORT_COMMAND)] == END_STEPS
+    else:
+        low, high = window  # type: ignore[misc]
+        assert s["diverged_at"] is not None and low <= s["diverged_at"] <= high, s
+        assert s["reason"], s
+        assert s["path_progress"] < 1.0
+        # The divergent torque was never commanded.
+        assert counts[topics.resolve(topics.EFFORT_COMMAND)] == s["steps"] - 1
+    if name == "sim4":
+        assert s["switch_intervals"] == [[pytest.approx(8.0), pytest.approx(15.0)]], s
+    elif name == "sim4_auto":
+        assert s["switch_intervals"], s
+        assert all(b is not None for _, b in s["switch_intervals"]), s  # back in vsc at the end
+    else:
+        assert s["switch_intervals"] == []
+
+
+@pytest.mark.ros
+def test_sim2_through_the_ros_graph(tmp_path: Path, ros_domain: int) -> None:
+    out = tmp_path / "sim2"
+    s = _run("sim2", out, env=ros_env(ros_domain))
+    assert s["completed"] and s["steps"] == END_STEPS, s
+    assert s["max_ee_pos_error_m"] < SMALL_EE_ERROR_M
+    assert s["realtime_factor"] > 0.0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "logs",
+        "metadata.yaml",
+        "sim2_0.mcap",
+        "summary.json",
+    ]
+    counts = _counts(out)
+    for topic in (
+        topics.JOINT_STATES,
+        topics.MOTOR_STATES,
+        topics.EFFORT_COMMAND,
+        topics.EE_POSE,
+        topics.EE_POSE_DESIRED,
+        topics.MOMENTUM,
+        topics.STATUS,
+    ):
+        assert counts[topics.resolve(topic)] == END_STEPS, (topic, counts)
+    assert counts[topics.CLOCK] == END_STEPS
+    assert counts[topics.resolve(topics.MODE)] == 1
+    with BagReader(out) as reader:
+        modes = [m.data for _, m, _ in reader.decoded([topics.resolve(topics.MODE)])]
+    assert modes == ["vsc"]
