@@ -70,9 +70,10 @@ def test_printed_d_mc_sign_destabilises(model):
     speed_d = np.abs(vs_d[:, 3:]).max(axis=1)
     speed_p = np.abs(vs_p[:, 3:]).max(axis=1)
     assert outs_d[-1].diverged is None and speed_d[-1] < speed_d[0]
-    # printed: the mini-arm speed grows by orders of magnitude, or the run diverges on torque
-    assert outs_p[-1].diverged is not None or speed_p[-1] > 100 * speed_p[0]
-    assert speed_p.max() > 10 * speed_d.max()
+    # printed: the mini-arm speed grows (anti-damping of 1000 N m s/rad on j6) until the
+    # torque limit ends the run
+    assert speed_p.max() > 3 * speed_p[0] and speed_p.max() > 3 * speed_d.max()
+    assert outs_p[-1].diverged is not None and "torque" in outs_p[-1].diverged
 
 
 def test_mcc_manual_switch_holds_the_momentum(model):
@@ -155,3 +156,17 @@ def test_gain_errors_name_the_gain():
         Gains(D_mc_sign="plus")
     with pytest.raises(ConfigError, match=r"gains\.G_M: values must be >= 0"):
         Gains(G_M=-np.ones(3))
+
+
+def test_auto_switching_reports_the_measure_and_the_switch(model):
+    """Thresholds above the start value of sigma_min/sigma_max(J_m) (~0.06): mcc from step 0."""
+    sw = SwitchingSpec(mode="auto", measure="jm_sigma_ratio", enter_below=0.5, exit_above=0.6)
+    ctrl, _, outs, _ = run(model, ControllerConfig(law="mcc", switching=sw), 0.05)
+    assert outs[0].switched and outs[0].mode == Mode.MCC
+    assert [e.to_mode for e in ctrl.events] == [Mode.MCC]
+    np.testing.assert_allclose(ctrl.events[0].momentum_hold, outs[0].momentum)
+    assert outs[0].status[status.MEASURE] == pytest.approx(
+        ctrl.last_measures.jm_sigma_ratio, rel=0.1
+    )
+    assert outs[0].status[status.MEASURE] == outs[0].status[status.JM_SIGMA_RATIO]
+    assert not any(o.switched for o in outs[1:])

@@ -20,6 +20,7 @@ MEASURES = (
     "det_a_relative",
     "a_sigma_ratio",
     "vs_sigma_ratio",
+    "hmm_sigma_ratio",
     "jm_sigma_ratio",
     "ax_sigma_ratio",
 )
@@ -135,9 +136,11 @@ class SwitchingSpec:
     mode: str = "none"
     t_in: float = 8.0
     t_out: float = 15.0
-    measure: str = "det_a_rownorm"
+    # Default chosen by experiment (docs/controller.md, "Which measure ends vsc"): in this
+    # model vsc fails only where J_m loses rank; det A-based measures do not predict it.
+    measure: str = "jm_sigma_ratio"
     enter_below: float = 0.02
-    exit_above: float = 0.04
+    exit_above: float = 0.03
     min_dwell_s: float = 0.5
 
     def __post_init__(self) -> None:
@@ -161,7 +164,9 @@ class SwitchingSpec:
 class DivergenceSpec:
     """Limits that end a run: |tau_i| [N m], end-effector position [m] and orientation [rad]."""
 
-    tau_limit: float = 5000.0
+    # 100 N m: the smallest URDF effort limit (SFA joints), so the controller stops before the
+    # plant would reject a command; the paper's Sims 2-4 need under 30 N m here.
+    tau_limit: float = 100.0
     ee_pos_error_limit_m: float = 0.05
     ee_ori_error_limit_rad: float = 0.2
 

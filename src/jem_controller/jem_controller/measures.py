@@ -14,6 +14,8 @@ depends on the choice of units. The normalised measures remove that:
   vibration-suppression task as it is left in the null space of the end-effector task; since
   rank A = rank J_m + rank(H_Mm N_J), it vanishes exactly where det A does (with J_m of full
   rank), but it is not contaminated by the conditioning of J_m.
+- ``hmm_sigma_ratio`` sigma_min / sigma_max of the row-normalised H_Mm (3x9) [-]: the only
+  inverse of vsc (27) besides J_m^+ is H_Mm^+, which blows up where H_Mm loses rank.
 - ``jm_sigma_ratio`` sigma_min / sigma_max of J_m with its angular rows scaled by a length
   ``l_ref`` [m] (kinematic singularity; ``l_ref`` = 1 m by default) [-].
 - ``ax_sigma_ratio`` sigma_min / sigma_max of the row-normalised mcc matrix
@@ -38,6 +40,7 @@ class Measures:
     det_a_relative: float
     a_sigma_ratio: float
     vs_sigma_ratio: float
+    hmm_sigma_ratio: float
     jm_sigma_ratio: float
     ax_sigma_ratio: float
 
@@ -84,6 +87,7 @@ def compute_measures(
         det_a_relative=relative,
         a_sigma_ratio=sigma_ratio(A_n),
         vs_sigma_ratio=sigma_ratio(row_normalised(Q.H_Mm @ N_J)),
+        hmm_sigma_ratio=sigma_ratio(row_normalised(Q.H_Mm)),
         jm_sigma_ratio=sigma_ratio(J_scaled),
         ax_sigma_ratio=sigma_ratio(row_normalised(np.vstack([J, Q.H_bm[1:3]]))),
     )

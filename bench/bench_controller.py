@@ -1,0 +1,93 @@
+"""Controller step time per law: median and 95th percentile over a short closed-loop run.
+
+Runs each law on the plant (Sim 2/Sim 4 settings) for ``steps`` control steps and times
+``Controller.step`` alone (the plant step is excluded). Prints one line per law; ``run()``
+returns the figures as a dict for other scripts.
+
+    python bench/bench_controller.py [--steps 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from jem_controller.config import ControllerConfig, PathSpec, SwitchingSpec
+from jem_controller.controller import Controller
+from jem_controller.quantities import QuantityEvaluator
+from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
+from jem_dynamics_sim.model import Q0, load_model
+
+DT = 1e-3  # [s]
+
+CONFIGS = {
+    "rmc": ControllerConfig(law="rmc"),
+    "vsc": ControllerConfig(law="vsc"),
+    # mcc from the first step: the manual window covers the whole benchmark
+    "mcc": ControllerConfig(
+        law="mcc",
+        path=PathSpec(length_m=3.0),
+        switching=SwitchingSpec(mode="manual", t_in=0.0, t_out=1e6),
+    ),
+}
+
+
+def _time_steps(model, config: ControllerConfig, steps: int) -> np.ndarray:
+    plant = FlexibleJointPlant(model, PlantParams.from_model(model), Q0)
+    ctrl = Controller(model, config, plant.q)
+    dts = np.empty(steps)
+    for k in range(steps):
+        q, v = plant.q, plant.v
+        t0 = time.perf_counter()
+        out = ctrl.step(k * DT, q, v)
+        dts[k] = time.perf_counter() - t0
+        plant.step(out.tau)
+    return dts
+
+
+def run(steps: int = 2000) -> dict:
+    """{"<law>": {"median_us", "p95_us", "steps"}, "quantities": {...}} step times [us]."""
+    model = load_model()
+    result: dict = {}
+    for law, cfg in CONFIGS.items():
+        dts = _time_steps(model, cfg, steps) * 1e6
+        result[law] = {
+            "median_us": float(np.median(dts)),
+            "p95_us": float(np.percentile(dts, 95)),
+            "steps": steps,
+        }
+    ev = QuantityEvaluator(model)
+    v = np.full(12, 0.01)
+    dts = np.empty(steps)
+    for k in range(steps):
+        t0 = time.perf_counter()
+        ev.evaluate(Q0, v)
+        dts[k] = time.perf_counter() - t0
+    result["quantities"] = {
+        "median_us": float(np.median(dts * 1e6)),
+        "p95_us": float(np.percentile(dts * 1e6, 95)),
+        "steps": steps,
+    }
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Controller step time per law")
+    ap.add_argument("--steps", type=int, default=2000, help="control steps per law")
+    args = ap.parse_args(argv)
+    if args.steps < 10:
+        print("bench_controller: --steps must be >= 10", file=sys.stderr)
+        return 2
+    for name, r in run(args.steps).items():
+        print(
+            f"{name:10s} median {r['median_us']:7.1f} us  p95 {r['p95_us']:7.1f} us"
+            f"  ({r['steps']} steps)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
