@@ -11,4 +11,5 @@ jem_replay:
     loop: false
     publish_clock: true          # when the bag has no /clock of its own
     clock_frequency_hz: 100.0    # [Hz]
+    check_bag: true              # verify all chunks before playing
     wait_for_subscribers_s: 0.0  # [s]

@@ -76,8 +76,13 @@ class Published:
         return len(self.by_topic.get(topic, []))
 
 
-def publish_run(peer: Any, steps: int, wait_subscribers: float = 15.0) -> Published:
-    """Publish ``steps`` steps at ~1 kHz once every topic has a subscriber (the recorder)."""
+def publish_run(
+    peer: Any, steps: int, wait_subscribers: float = 15.0, at_step: Any = None
+) -> Published:
+    """Publish ``steps`` steps at ~1 kHz once every topic has a subscriber (the recorder).
+
+    ``at_step(k)``, when given, is called after step k is published.
+    """
     pubs = {t: peer.publisher(cls, t, profile) for t, (cls, profile) in PUBLISHED.items()}
     sent = Published({t: [] for t in PUBLISHED})
     # Step 0's mode goes out before anyone listens: only transient local can deliver it.
@@ -99,6 +104,8 @@ def publish_run(peer: Any, steps: int, wait_subscribers: float = 15.0) -> Publis
                 continue
             pubs[topic].publish(msg)
             sent.by_topic[topic].append(msg)
+        if at_step is not None:
+            at_step(k)
         delay = t0 + (k + 1) * 1e-3 - time.monotonic()
         if delay > 0:
             time.sleep(delay)
@@ -106,7 +113,9 @@ def publish_run(peer: Any, steps: int, wait_subscribers: float = 15.0) -> Publis
     return sent
 
 
-def write_run_bag(parent: Any, name: str, steps: int = 400, amplitude: float = 0.01) -> Any:
+def write_run_bag(
+    parent: Any, name: str, steps: int = 400, amplitude: float = 0.01, chunk_size: int = 1 << 20
+) -> Any:
     """An offline bag shaped like a lockstep run (plant + controller topics, 1 kHz).
 
     Known signals, so a test can check what is read back: deflection of joint 2 is
@@ -134,7 +143,7 @@ def write_run_bag(parent: Any, name: str, steps: int = 400, amplitude: float = 0
         "/jem/controller/mode": ("std_msgs/msg/String", qos.MODE_QOS),
     }
     q0 = [0.1 * i for i in range(12)]
-    with BagWriter(parent, name) as writer:
+    with BagWriter(parent, name, chunk_size=chunk_size) as writer:
         for topic, (msg_type, profile) in topics.items():
             writer.add_topic(topic, msg_type, profile)
         writer.write_message("/jem/controller/mode", String(data="vsc"), 0)

@@ -18,7 +18,7 @@ from datetime import datetime, timezone
 
 from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag.errors import BagError
-from jem_msgs_py.bag.reader import BagReader, ScanResult, scan
+from jem_msgs_py.bag.reader import BagReader, ScanResult, scan, verify
 from jem_msgs_py.bag.reindex import reindex
 
 PROG = "jem_bag"
@@ -114,13 +114,13 @@ def cmd_info(bag: str, check: bool = True) -> int:
         print(summary_text)
         return 0
     try:
+        if summary_text is not None and verify(bag) is None:
+            print(summary_text)
+            return 0
         result = scan(bag)
     except BagError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
-    if result.error is None and summary_text is not None:
-        print(summary_text)
-        return 0
     print(_info_from_scan(result))
     print(f"Status:            DAMAGED, {result.chunks} complete chunks readable")
     print(

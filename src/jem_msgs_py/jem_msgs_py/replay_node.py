@@ -28,7 +28,7 @@ from jem_msgs_py import topics as wire
 from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag import schemas
 from jem_msgs_py.bag.errors import BagError
-from jem_msgs_py.bag.reader import BagReader
+from jem_msgs_py.bag.reader import BagReader, verify
 from jem_msgs_py.bag.select import TopicSelector
 from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_main
 
@@ -66,6 +66,13 @@ SPECS: tuple[ParamSpec, ...] = (
         100.0,
         "rate of the synthesised /clock [Hz]",
         range=(1.0, 10000.0),
+    ),
+    ParamSpec(
+        "check_bag",
+        "bool",
+        True,
+        "verify every chunk (CRC) before publishing anything, so a damaged bag is refused "
+        "instead of played in part",
     ),
     ParamSpec(
         "wait_for_subscribers_s",
@@ -209,6 +216,10 @@ def run(options: argparse.Namespace | None, _argv: list[str]) -> int:
         raise ParamError("no bag given (BAG argument or parameter 'bag')")
     try:
         reader = BagReader(bag)
+        problem = verify(reader.mcap_path) if params["check_bag"] else None
+        if problem is not None:
+            reader.close()
+            raise BagError(f"{reader.mcap_path}: corrupt bag ({problem}); nothing played")
         with reader:
             player = Player(node, reader, params)
             player.wait_for_subscribers(params["wait_for_subscribers_s"], rclpy.ok)

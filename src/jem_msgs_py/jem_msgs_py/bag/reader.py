@@ -14,7 +14,7 @@ import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -60,6 +60,19 @@ def locate(path: str | Path) -> tuple[Path | None, Path]:
     if path.is_file():
         return (path.parent if (path.parent / md.METADATA_FILE).exists() else None), path
     raise BagError(f"{path}: no such bag (folder or .mcap file)")
+
+
+class RawMessage(NamedTuple):
+    topic: str
+    msg_type: str  # pkg/msg/Type
+    data: bytes  # CDR as stored
+    log_time_ns: int
+
+
+class DecodedMessage(NamedTuple):
+    topic: str
+    message: Any
+    log_time_ns: int
 
 
 def _one_line(exc: BaseException) -> str:
@@ -161,8 +174,8 @@ class BagReader:
         topics: Iterable[str] | None = None,
         start_ns: int | None = None,
         end_ns: int | None = None,
-    ) -> Iterator[tuple[str, str, bytes, int]]:
-        """``(topic, msg_type, cdr_bytes, log_time_ns)`` in log-time order.
+    ) -> Iterator[RawMessage]:
+        """``RawMessage(topic, msg_type, data, log_time_ns)`` (a tuple), in log-time order.
 
         ``topics``: only these (all when None). ``start_ns``/``end_ns``: log-time
         window [ns], end exclusive. A corrupt chunk met on the way raises
@@ -173,7 +186,7 @@ class BagReader:
             for schema, channel, message in self._reader.iter_messages(
                 topics=wanted, start_time=start_ns, end_time=end_ns, log_time_order=True
             ):
-                yield (
+                yield RawMessage(
                     channel.topic,
                     schema.name if schema is not None else "",
                     message.data,
@@ -182,8 +195,9 @@ class BagReader:
         except _READ_ERRORS as exc:
             raise BagError(f"{self.mcap_path}: corrupt data ({_one_line(exc)})") from None
 
-    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, Any, int]]:
-        """``(topic, message object, log_time_ns)`` deserialised with ``rclpy.serialization``."""
+    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[DecodedMessage]:
+        """``DecodedMessage(topic, message, log_time_ns)`` (a tuple), in log-time order,
+        deserialised with ``rclpy.serialization``."""
         from rclpy.serialization import deserialize_message
 
         classes: dict[str, type] = {}
@@ -201,7 +215,7 @@ class BagReader:
                     f"{self.mcap_path}: message on {topic} does not decode as {msg_type} "
                     f"({_one_line(exc)})"
                 ) from None
-            yield topic, msg, log_time
+            yield DecodedMessage(topic, msg, log_time)
 
     def close(self) -> None:
         self._file.close()
@@ -323,3 +337,40 @@ def scan(
     if not result.complete and result.error is None:
         result.error = "file ends before the footer"
     return result
+
+
+def verify(path: str | Path) -> str | None:
+    """Check a bag without parsing its messages: every record complete, every chunk's
+    data decompressing to its stored CRC, the footer reached.
+
+    Returns None when the file is sound, else a one-line reason. Cheaper than
+    :func:`scan` (no message records are built); what ``jem_replay`` runs before
+    publishing anything, so a damaged bag is refused rather than played half.
+    """
+    from mcap.stream_reader import get_chunk_data_stream
+
+    _, mcap_path = locate(path)
+    try:
+        stream = open(mcap_path, "rb")  # noqa: SIM115
+    except OSError as exc:
+        raise BagError(f"{mcap_path}: cannot open: {exc.strerror}") from None
+    with stream:
+        if stream.read(8) != b"\x89MCAP0\r\n":
+            return "not an MCAP file (bad magic)"
+        stream.seek(0)
+        reader = StreamReader(stream, emit_chunks=True, record_size_limit=1 << 31)
+        chunks = 0
+        try:
+            for record in reader.records:
+                if isinstance(record, Chunk):
+                    get_chunk_data_stream(record, validate_crc=True)
+                    chunks += 1
+                elif isinstance(record, Footer):
+                    return None
+        except _READ_ERRORS as exc:
+            if isinstance(exc, (struct.error, EOFError)) or type(exc).__name__ == "EndOfFile":
+                return f"the file ends inside a record after {chunks} complete chunks"
+            return f"chunk {chunks + 1} is corrupt ({_one_line(exc)})"
+        except Exception as exc:  # a damaged file must never crash a check
+            return f"{type(exc).__name__}: {_one_line(exc)}"
+    return "the file ends before the footer"
