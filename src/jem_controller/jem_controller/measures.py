@@ -70,24 +70,35 @@ def compute_measures(
     Q: Quantities, det_a_start: float | None = None, l_ref: float = 1.0
 ) -> Measures:
     """All measures at Q; ``det_a_start`` is det A at the first state (nan when not given)."""
-    A = matrix_a(Q)
+    J, H = Q.J_m, Q.H_Mm
+    A = np.vstack([J, H])
     det_a = float(np.linalg.det(A))
-    A_n = row_normalised(A)
-    J = Q.J_m
-    N_J = np.eye(9) - np.linalg.pinv(J) @ J
-    J_scaled = J.copy()
-    J_scaled[3:] *= l_ref  # angular rows [rad/rad] -> [m/rad]
+    row_norms = np.linalg.norm(A, axis=1)
+    # det(D A) = det A / prod |row_i|: no need to form D A for the determinant.
+    det_a_rownorm = abs(det_a) / float(np.prod(row_norms)) if np.all(row_norms > 0) else 0.0
+    # One full SVD of J_m gives its conditioning and an orthonormal basis V2 of ker J_m
+    # (N_J = V2 V2^T), so H_Mm N_J has the singular values of the 3x3 H_Mm V2 and the same
+    # row norms.
+    _, s_J, Vt = np.linalg.svd(J)
+    rank = int(np.sum(s_J > s_J[0] * 1e-12)) if s_J[0] > 0 else 0
+    HV2 = H @ Vt[rank:].T  # 3 x (9 - rank)
+    if l_ref == 1.0:
+        jm_ratio = float(s_J[-1] / s_J[0]) if s_J[0] > 0 else 0.0
+    else:
+        J_scaled = J.copy()
+        J_scaled[3:] *= l_ref  # angular rows [rad/rad] -> [m/rad]
+        jm_ratio = sigma_ratio(J_scaled)
     if det_a_start is None or det_a_start == 0.0:
         relative = float("nan")
     else:
         relative = abs(det_a / det_a_start)
     return Measures(
         det_a=det_a,
-        det_a_rownorm=abs(float(np.linalg.det(A_n))),
+        det_a_rownorm=det_a_rownorm,
         det_a_relative=relative,
-        a_sigma_ratio=sigma_ratio(A_n),
-        vs_sigma_ratio=sigma_ratio(row_normalised(Q.H_Mm @ N_J)),
-        hmm_sigma_ratio=sigma_ratio(row_normalised(Q.H_Mm)),
-        jm_sigma_ratio=sigma_ratio(J_scaled),
+        a_sigma_ratio=sigma_ratio(A / np.where(row_norms > 0, row_norms, 1.0)[:, None]),
+        vs_sigma_ratio=sigma_ratio(row_normalised(HV2)) if HV2.shape[1] >= 3 else 0.0,
+        hmm_sigma_ratio=sigma_ratio(row_normalised(H)),
+        jm_sigma_ratio=jm_ratio,
         ax_sigma_ratio=sigma_ratio(row_normalised(np.vstack([J, Q.H_bm[1:3]]))),
     )
