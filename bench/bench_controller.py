@@ -10,6 +10,7 @@ returns the figures as a dict for other scripts.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -81,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.steps < 10:
         print("bench_controller: --steps must be >= 10", file=sys.stderr)
         return 2
+    # Step times scale with the machine's load; print it so the figures can be read.
+    print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     for name, r in run(args.steps).items():
         print(
             f"{name:10s} median {r['median_us']:7.1f} us  p95 {r['p95_us']:7.1f} us"
