@@ -50,6 +50,7 @@ from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
+from jem_controller.controller import Controller
 from jem_controller.controller_params import SPECS, build_config
 from jem_msgs_py import qos, status, topics
 from jem_msgs_py.convert import (
@@ -274,8 +275,6 @@ class ControllerNode:
     # -- control --------------------------------------------------------------------------
 
     def _answer(self, stamp: int, q: np.ndarray, v: np.ndarray, q_motor: np.ndarray | None) -> None:
-        from jem_controller.controller import Controller
-
         if self.last_ns is not None and stamp <= self.last_ns:
             self._reject(
                 topics.JOINT_STATES,

@@ -9,7 +9,7 @@ itself, so the config stays the one source of the section 5.1 numbers.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 from jem_controller.config import (
@@ -307,7 +307,3 @@ def build_config(values: Mapping[str, Any]) -> ControllerConfig:
         )
     except ConfigError as exc:
         raise ParamError(f"parameters: {exc}") from None
-
-
-def param_names() -> Sequence[str]:
-    return [s.name for s in SPECS]
