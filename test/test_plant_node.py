@@ -173,3 +173,41 @@ def test_realtime_safe_state_engages_and_releases(run_node, params_file, ros_pee
     assert all(b > a for a, b in itertools.pairwise(stamps))
     rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
     assert rc == 0, plant.stderr()
+
+
+@pytest.mark.parametrize("executor", ["single_threaded", "events"])
+def test_flood_of_junk_efforts_does_not_stall_the_plant(run_node, params_file, ros_peer, executor):
+    """A flood of junk on effort_command (plus a best-effort depth-1 publisher, whose
+    QoS does not match: the event side of rmw_fastrtps#890): the plant keeps
+    stepping, counts the junk and still stops on SIGINT within a second."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    ctl = FakeController(ros_peer)
+    lossy = ros_peer.publisher(
+        JointState,
+        "/jem/effort_command",
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+    )
+    plant = _start(
+        run_node,
+        params_file,
+        mode="realtime",
+        executor=executor,
+        effort_timeout_ms=200.0,
+    )
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 10, 20), plant.stderr()
+    ctl.answering = True
+    junk = make_joint_state(0, ACTIVE_JOINT_NAMES)
+    junk.effort = [math.nan] * 9
+    n0 = len(ctl.states)
+    for i in range(3000):
+        ctl.pub.publish(junk)
+        lossy.publish(junk)
+        if i % 10 == 0:
+            ros_peer.executor.spin_once(timeout_sec=0.0)
+    status = ctl.wait_status(lambda s: int(s["rejected_nan"]) >= 100, timeout=15)
+    ros_peer.spin_for(0.5)
+    assert len(ctl.states) > n0 + 100, "the plant stopped publishing under the flood"
+    assert plant.alive() and int(status["steps"]) > 0
+    rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
+    assert rc == 0, plant.stderr()

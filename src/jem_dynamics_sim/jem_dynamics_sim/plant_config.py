@@ -169,7 +169,8 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         "executor",
         "string",
         "single_threaded",
-        "rclpy executor: single_threaded, or events (rclpy.experimental.EventsExecutor)",
+        "rclpy executor: single_threaded, or events (rclpy.experimental.EventsExecutor, "
+        "with QoS-event callbacks off, see docs/interfaces.md)",
         choices=EXECUTORS,
     ),
 )

@@ -52,6 +52,8 @@ from typing import Any
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -135,22 +137,31 @@ class PlantNode(Node):
         self._status_note = ""
 
         depth = self.cfg.qos_depth
-        self._joint_pub = self.create_publisher(
-            JointState, topics.JOINT_STATES, qos.stream_qos(depth=depth)
-        )
-        self._motor_pub = self.create_publisher(
-            JointState, topics.MOTOR_STATES, qos.stream_qos(depth=depth)
-        )
+        # With the EventsExecutor, no QoS-event handlers at all: taking a QoS
+        # event under load can deadlock rmw_fastrtps (ros2/rmw_fastrtps#890). The
+        # one event rclpy would report (incompatible QoS) is detected from the
+        # graph instead, see _wait_for_peers.
+        events = self.cfg.executor == "events"
+        pub_events = PublisherEventCallbacks(use_default_callbacks=not events)
+        sub_events = SubscriptionEventCallbacks(use_default_callbacks=not events)
+
+        def publisher(msg_type: Any, topic: str, profile: Any) -> Any:
+            return self.create_publisher(msg_type, topic, profile, event_callbacks=pub_events)
+
+        self._joint_pub = publisher(JointState, topics.JOINT_STATES, qos.stream_qos(depth=depth))
+        self._motor_pub = publisher(JointState, topics.MOTOR_STATES, qos.stream_qos(depth=depth))
         self._clock_pub = (
-            self.create_publisher(Clock, topics.CLOCK, qos.stream_qos(depth=depth))
+            publisher(Clock, topics.CLOCK, qos.stream_qos(depth=depth))
             if self.cfg.mode == "lockstep"
             else None
         )
-        self._diag_pub = self.create_publisher(
-            DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS
-        )
+        self._diag_pub = publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
         self._effort_sub = self.create_subscription(
-            JointState, topics.EFFORT_COMMAND, self._on_effort, qos.stream_qos(depth=depth)
+            JointState,
+            topics.EFFORT_COMMAND,
+            self._on_effort,
+            qos.stream_qos(depth=depth),
+            event_callbacks=sub_events,
         )
         self.create_timer(self.cfg.diagnostics_period_s, self.publish_diagnostics)
         end = f"{self.cfg.end_time:g} s" if self.cfg.end_step else "none"
@@ -241,6 +252,15 @@ class PlantNode(Node):
             diagnostics.diagnostic_array(self.get_clock().now().to_msg(), [status])
         )
 
+    def finish(self) -> None:
+        """Last diagnostics, then wait (up to 1 s) until every reliable reader has
+        acknowledged what was published, so the recorder gets the final states."""
+        self.publish_diagnostics()
+        limit = Duration(seconds=1.0)
+        for pub in (self._joint_pub, self._motor_pub, self._clock_pub, self._diag_pub):
+            if pub is not None:
+                pub.wait_for_all_acked(limit)
+
     # -- lockstep --------------------------------------------------------------
     def run_lockstep(self, executor: Any) -> int:
         self._wait_for_peers(executor)
@@ -258,14 +278,14 @@ class PlantNode(Node):
                         f"lockstep: no effort answered the state at t = {stamp_ns * 1e-9:.3f} s "
                         f"within {timeout:g} s; stopping"
                     )
-                    self.publish_diagnostics()
+                    self.finish()
                     return EXIT_FAILURE
                 executor.spin_once(timeout_sec=min(remaining, 0.1))
             self._tau = self._answer
             self._count("efforts_applied")
             if end_step and self._k >= end_step:
                 self.get_logger().info(f"end time {self.cfg.end_time:g} s reached")
-                self.publish_diagnostics()
+                self.finish()
                 return EXIT_OK
             self.arm.step(self._tau)
             self._k += 1
@@ -275,6 +295,8 @@ class PlantNode(Node):
         """Until the effort publisher and enough state subscribers are matched (DDS level)."""
         need = self.cfg.lockstep_min_subscribers
         announced = False
+        hinted = False
+        t0 = time.monotonic()
         while not (
             self._effort_sub.get_publisher_count() >= 1
             and self._joint_pub.get_subscription_count() >= need
@@ -285,6 +307,15 @@ class PlantNode(Node):
                     "joint_states subscriber(s)"
                 )
                 announced = True
+            if not hinted and time.monotonic() - t0 > 2.0:
+                # Seen in the graph but not matched: almost always incompatible QoS.
+                seen = self.count_publishers(self._effort_sub.topic_name)
+                if seen > self._effort_sub.get_publisher_count():
+                    self.get_logger().warning(
+                        f"lockstep: {seen} effort_command publisher(s) in the graph but none "
+                        "matched; is its QoS reliable (see docs/interfaces.md)?"
+                    )
+                    hinted = True
             executor.spin_once(timeout_sec=0.05)
 
     # -- realtime --------------------------------------------------------------
@@ -313,7 +344,7 @@ class PlantNode(Node):
             thread.join(timeout=1.0)
         if failure:
             raise failure[0]
-        self.publish_diagnostics()
+        self.finish()
         return EXIT_OK
 
     def _realtime_loop(self, stop: threading.Event) -> None:
