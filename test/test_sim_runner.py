@@ -142,6 +142,33 @@ def test_stop_leaves_no_grandchild(tmp_path: Path) -> None:
         time.sleep(0.05)
 
 
+def test_nodes_die_with_a_killed_runner(tmp_path: Path) -> None:
+    pid_file = tmp_path / "child.pid"
+    runner = (
+        "import sys, time; from jem_controller.runner.procs import ManagedProcess; "
+        "p = ManagedProcess('child', ['sleep', '60']); p.start(); "
+        f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(60)"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", runner])
+    try:
+        deadline = time.monotonic() + 20
+        while not pid_file.exists() or not pid_file.read_text():
+            assert time.monotonic() < deadline and parent.poll() is None
+            time.sleep(0.05)
+        child = int(pid_file.read_text())
+        parent.kill()  # SIGKILL: the runner cannot stop anything itself
+        parent.wait(timeout=10)
+        deadline = time.monotonic() + 5
+        while Path(f"/proc/{child}").exists():
+            if Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                break
+            assert time.monotonic() < deadline, "the node outlived its runner"
+            time.sleep(0.05)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
 # -- the CLI's errors ---------------------------------------------------------------------------
 
 
@@ -314,7 +341,7 @@ def test_ctrl_c_stops_every_node_and_still_summarises(tmp_path: Path, ros_domain
         rc = proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            proc.kill()  # its nodes get SIGTERM from the kernel (PR_SET_PDEATHSIG)
     assert rc == 130, err_path.read_text()
     assert _processes_mentioning(str(scenario)) == []
     assert _processes_mentioning(str(out)) == []  # the recorder

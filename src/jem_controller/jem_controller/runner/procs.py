@@ -4,12 +4,16 @@ Each node runs in a new session (``start_new_session=True``), so a Ctrl-C on the
 terminal reaches only ``jem_sim``, which then stops the nodes in a chosen order
 (plant, controller, then the recorder last so it flushes the bag). Stopping a
 group sends SIGINT, then SIGTERM, then SIGKILL, each after a timeout, to the
-whole group: a node's own children cannot outlive it.
+whole group: a node's own children cannot outlive it. On Linux each node also
+gets SIGTERM from the kernel if the runner itself dies without stopping it
+(``PR_SET_PDEATHSIG``, e.g. ``jem_sim`` killed with SIGKILL): no orphans then
+either, and the nodes still shut down cleanly (the recorder closes its bag).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -33,6 +37,15 @@ def console_command(script: str, module: str) -> list[str]:
     if beside.is_file() and os.access(beside, os.X_OK):
         return [str(beside)]
     return [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())"]
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the runner dies (Linux; a no-op elsewhere)."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 class ManagedProcess:
@@ -61,6 +74,7 @@ class ManagedProcess:
             stdout=self._stdout,
             stderr=self._stderr,
             start_new_session=True,  # own session and group: no terminal SIGINT, killable as one
+            preexec_fn=_die_with_parent,
         )
 
     @property
