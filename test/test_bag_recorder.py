@@ -225,3 +225,55 @@ def test_replay_reproduces_the_stream(recorded, domain: int, tmp_path: Path) -> 
     assert max(abs(x) for x in lags) < 0.1, max(abs(x) for x in lags)
     span = (js_got[-1][0] - js_got[0][0]) / 1e9
     assert span == pytest.approx((STEPS - 1) * 1e-3 / RATE, abs=0.1)
+
+
+def test_replay_plant_stream_only_with_offset_and_clock(domain: int, tmp_path: Path) -> None:
+    """The open-loop case: only the plant's states, from an offset, with a /clock made
+    from the bag's time (the bag's own /clock is filtered out here)."""
+    from bag_fixtures import write_run_bag
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
+    source = write_run_bag(tmp_path, "plant", steps=400)
+    again = tmp_path / "open_loop"
+    rec = NodeProcess(
+        [script("jem_recorder"), "--ros-args", "-p", f"output:={again}"],
+        ros_env(domain),
+        tmp_path / "logs",
+    )
+    try:
+        assert rec.wait_for_output("recording to", timeout=15), rec.stderr()
+        replay = NodeProcess(
+            [
+                script("jem_replay"),
+                str(source),
+                "--ros-args",
+                "-p",
+                "topics:=[/jem/joint_states, /jem/motor_states]",
+                "-p",
+                "start_offset_s:=0.1",
+                "-p",
+                "rate:=2.0",
+                "-p",
+                "wait_for_subscribers_s:=10.0",
+            ],
+            ros_env(domain),
+            tmp_path / "logs",
+        )
+        assert replay.wait(timeout=30) == 0, replay.stderr()
+        time.sleep(1.0)
+        assert rec.stop(signal.SIGINT, timeout=20)[0] == 0, rec.stderr()
+    finally:
+        rec.kill()
+    with BagReader(again) as reader:
+        topics = reader.topics()
+        states = [m for m in reader.decoded(["/jem/joint_states"])]
+        clocks = [deserialize_message(m.data, Clock) for m in reader.messages(["/clock"])]
+    assert set(topics) == {"/jem/joint_states", "/jem/motor_states", "/clock"}
+    # From the offset on: steps 100..399, each once, in order (header time source).
+    assert [m.log_time_ns for m in states] == [k * 1_000_000 for k in range(100, 400)]
+    assert topics["/jem/motor_states"].message_count == 300
+    # The synthesised clock: the bag's time at 100 Hz from the offset, increasing.
+    ticks = [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in clocks]
+    assert ticks[0] == 100_000_000 and ticks == sorted(ticks)
+    assert 25 <= len(ticks) <= 31  # 0.3 s of bag time at 100 Hz
