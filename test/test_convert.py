@@ -139,3 +139,17 @@ def test_pose_vector_and_status_messages() -> None:
     assert status_array(msg).tobytes() == values.tobytes()
     with pytest.raises(ConversionError):
         make_pose_stamped(0, "jem_base", p, q[:3])
+
+
+def test_fill_joint_state_reuses_a_message_exactly() -> None:
+    from jem_msgs_py.convert import fill_joint_state
+
+    rng = np.random.default_rng(2)
+    msg = make_joint_state(0, JOINT_NAMES)
+    for k in (1, 2_000_000_123):
+        q, v, e = rng.normal(size=(3, 12))
+        fill_joint_state(msg, k, q, v, e)
+        assert stamp_to_ns(msg.header.stamp) == k
+        q2, v2, e2 = joint_state_arrays(msg, JOINT_NAMES)
+        assert q2.tobytes() == q.tobytes() and v2.tobytes() == v.tobytes()
+        assert e2.tobytes() == e.tobytes()

@@ -62,6 +62,7 @@ from jem_msgs_py import diagnostics, qos, topics
 from jem_msgs_py.convert import (
     ConversionError,
     effort_array,
+    fill_joint_state,
     make_joint_state,
     ns_to_stamp,
     stamp_to_ns,
@@ -135,6 +136,8 @@ class PlantNode(Node):
         self._fresh = 0
         self._braked_since_ns: int | None = None  # stamp of the last state before braking
         self._status_note = ""
+        self._joint_msg = make_joint_state(0, topics.JOINT_NAMES)
+        self._motor_msg = make_joint_state(0, topics.JOINT_NAMES)
 
         depth = self.cfg.qos_depth
         # With the EventsExecutor, no QoS-event handlers at all: taking a QoS
@@ -212,15 +215,18 @@ class PlantNode(Node):
     # -- states --------------------------------------------------------------
     def _publish_state(self, stamp_ns: int, tau: np.ndarray) -> None:
         m = self.sensors.measure(self.arm, tau)  # type: ignore[arg-type]  (duck-typed plant)
-        stamp = ns_to_stamp(stamp_ns)
         if self._clock_pub is not None:
-            self._clock_pub.publish(Clock(clock=stamp))
-        names = topics.JOINT_NAMES
+            self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp_ns)))
+        # The messages are reused: publish() serialises them at once.
         self._motor_pub.publish(
-            make_joint_state(stamp, names, m.motor_position, m.motor_velocity, m.joint_effort)
+            fill_joint_state(
+                self._motor_msg, stamp_ns, m.motor_position, m.motor_velocity, m.joint_effort
+            )
         )
         self._joint_pub.publish(
-            make_joint_state(stamp, names, m.output_position, m.output_velocity, m.joint_effort)
+            fill_joint_state(
+                self._joint_msg, stamp_ns, m.output_position, m.output_velocity, m.joint_effort
+            )
         )
         with self._lock:
             self._last_stamp_ns = stamp_ns

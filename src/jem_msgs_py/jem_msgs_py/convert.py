@@ -11,6 +11,7 @@ effort answering state k carries exactly the stamp of state k.
 
 from __future__ import annotations
 
+import array
 from collections.abc import Sequence
 from typing import Any
 
@@ -148,7 +149,35 @@ def make_joint_state(
         arr = np.asarray(values, dtype=np.float64)
         if arr.shape != (len(names),):
             raise ConversionError("count", f"{field} has {arr.size} values for {len(names)} joints")
-        setattr(msg, field, arr.tolist())
+        setattr(msg, field, _doubles(arr))
+    return msg
+
+
+def _doubles(values: np.ndarray) -> array.array:
+    """float64 values as ``array.array('d')``: rclpy takes it without a per-element check."""
+    return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
+
+
+def fill_joint_state(
+    msg: JointState,
+    stamp_ns: int,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    effort: np.ndarray,
+) -> JointState:
+    """Refill a JointState made by :func:`make_joint_state` (names kept) for a new sample.
+
+    The 1 kHz fast path: building a JointState costs tens of microseconds in
+    rclpy, refilling one a few. Safe to reuse after ``publish`` (rclpy
+    serialises the message inside ``publish``). Arrays must have one value per
+    name (not checked here).
+    """
+    sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = nanosec
+    msg.position = _doubles(position)
+    msg.velocity = _doubles(velocity)
+    msg.effort = _doubles(effort)
     return msg
 
 
