@@ -273,3 +273,14 @@ def test_interfaces_doc_parameter_tables_are_current() -> None:
     assert module.render(text) == text, "run docs/scripts/param_tables.py"
     for node in module.SOURCES:
         assert f"<!-- BEGIN params {node} -->" in text
+
+
+@pytest.mark.ros
+def test_bare_node_section_reaches_a_remapped_namespace(run_node, params_file) -> None:
+    """`jem_plant:` means this node wherever it runs (rcl alone reads it as /jem_plant)."""
+    path = params_file("jem_plant", {"end_time": 7.5})
+    node = run_node("jem_plant", "--ros-args", "-r", "__ns:=/elsewhere", "--params-file", str(path))
+    assert node.wait_for_output("end time 7.5 s", timeout=20), node.stderr()
+    assert "[elsewhere.jem_plant]" in node.stderr()
+    rc, _ = node.stop(signal.SIGINT, timeout=1.0)
+    assert rc == 0

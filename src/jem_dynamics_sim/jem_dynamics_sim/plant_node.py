@@ -306,6 +306,7 @@ class PlantNode(Node):
         while not (
             self._effort_sub.get_publisher_count() >= 1
             and self._joint_pub.get_subscription_count() >= need
+            and self._all_known_readers_matched()
         ):
             if not announced:
                 self.get_logger().info(
@@ -323,6 +324,20 @@ class PlantNode(Node):
                     )
                     hinted = True
             executor.spin_once(timeout_sec=0.05)
+
+    def _all_known_readers_matched(self) -> bool:
+        """Every subscriber of our state topics that the graph shows is matched by DDS.
+
+        The graph learns of a reader a little before the writer matches it; a
+        reliable sample published in between would not reach that reader (e.g.
+        a controller that also reads motor_states would miss state 0).
+        """
+        for pub in (self._joint_pub, self._motor_pub, self._clock_pub):
+            if pub is not None and pub.get_subscription_count() < self.count_subscribers(
+                pub.topic_name
+            ):
+                return False
+        return True
 
     # -- realtime --------------------------------------------------------------
     def run_realtime(self, executor: Any) -> int:
