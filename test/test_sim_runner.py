@@ -278,6 +278,23 @@ def test_summary_of_a_short_or_failed_run(tmp_path: Path) -> None:
     assert "NOT completed" in sm.format_summary(s)
 
 
+@pytest.mark.parametrize("frame", ["", "j", "jem_base", "abc"])
+@pytest.mark.parametrize("names", [topics.JOINT_NAMES, ("a", "bb", "ccc"), ()])
+def test_fast_cdr_readers_agree_with_rclpy(frame: str, names: tuple[str, ...]) -> None:
+    from rclpy.serialization import serialize_message
+
+    rng = np.random.default_rng(len(frame) + len(names))
+    n = len(names)
+    msg = make_joint_state(123_456_789_012, names, rng.normal(size=n), rng.normal(size=n))
+    msg.header.frame_id = frame
+    stamp, pos = sm.joint_state_head(serialize_message(msg))
+    assert stamp == 123_456_789_012
+    assert np.array_equal(pos, np.array(msg.position[:3]))
+    row = make_status(rng.normal(size=st.SIZE))
+    row.layout.dim[0].label = frame
+    assert np.array_equal(sm.float64_array_data(serialize_message(row)), np.array(row.data))
+
+
 # -- the launch file ------------------------------------------------------------------------------
 
 

@@ -165,8 +165,8 @@ def run(args: argparse.Namespace) -> int:
     progress.done()
 
     try:
-        summary = sm.summarize_messages(
-            sm.read_bag_records(bag_dir),
+        summary = sm.summarize(
+            sm.collect_bag(bag_dir),
             scenario=scenario.name,
             law=config.law,
             path_length_m=config.path.length_m,

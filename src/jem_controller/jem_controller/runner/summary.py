@@ -30,7 +30,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -65,8 +67,48 @@ def switch_intervals(times_s: np.ndarray, modes: np.ndarray) -> list[list[float 
     return out
 
 
-def summarize_messages(
-    records: Iterable[tuple[str, Any]],
+@dataclass
+class Samples:
+    """What a summary needs from a bag, keyed by header stamp [ns]."""
+
+    out_pos: dict[int, np.ndarray] = field(default_factory=dict)  # j1-j3 output side [rad]
+    motor_pos: dict[int, np.ndarray] = field(default_factory=dict)  # j1-j3 motor side [rad]
+    status_rows: list[np.ndarray] = field(default_factory=list)  # (st.SIZE,) each
+    reasons: list[str] = field(default_factory=list)  # the controller's ERROR messages
+
+    def add_status(self, row: np.ndarray) -> None:
+        if row.size >= st.SIZE:
+            self.status_rows.append(np.array(row[: st.SIZE], dtype=float))
+
+    def add_diagnostics(self, msg: Any) -> None:
+        for s in msg.status:
+            level = s.level[0] if isinstance(s.level, bytes) else int(s.level)
+            if s.name == CONTROLLER_DIAG_NAME and level >= 2:  # ERROR
+                self.reasons.append(s.message)
+
+
+def collect_messages(records: Iterable[tuple[str, Any]]) -> Samples:
+    """:class:`Samples` from decoded ``(topic, message)`` records in any order."""
+    out = Samples()
+    for topic, msg in records:
+        if topic == T_JOINT_STATES:
+            out.out_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
+        elif topic == T_MOTOR_STATES:
+            out.motor_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
+        elif topic == T_STATUS:
+            out.add_status(np.asarray(msg.data, dtype=float))
+        elif topic == T_DIAGNOSTICS:
+            out.add_diagnostics(msg)
+    return out
+
+
+def summarize_messages(records: Iterable[tuple[str, Any]], **kwargs: Any) -> dict[str, Any]:
+    """Summary from decoded ``(topic, message)`` records (see :func:`summarize`)."""
+    return summarize(collect_messages(records), **kwargs)
+
+
+def summarize(
+    samples: Samples,
     *,
     scenario: str,
     law: str,
@@ -77,30 +119,13 @@ def summarize_messages(
     outcome: str = "completed",
     failure: str = "",
 ) -> dict[str, Any]:
-    """Summary from decoded ``(topic, message)`` records in any order.
+    """The summary of a run from its :class:`Samples`.
 
     ``outcome`` and ``failure`` come from the runner (a failed node, Ctrl-C);
     the bag alone decides completion otherwise.
     """
-    out_pos: dict[int, np.ndarray] = {}
-    motor_pos: dict[int, np.ndarray] = {}
-    status_rows: list[np.ndarray] = []
-    reasons: list[str] = []
-    for topic, msg in records:
-        if topic == T_JOINT_STATES:
-            out_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
-        elif topic == T_MOTOR_STATES:
-            motor_pos[stamp_to_ns(msg.header.stamp)] = np.asarray(msg.position[:3], dtype=float)
-        elif topic == T_STATUS:
-            row = np.asarray(msg.data, dtype=float)
-            if row.size >= st.SIZE:
-                status_rows.append(row[: st.SIZE])
-        elif topic == T_DIAGNOSTICS:
-            for s in msg.status:
-                level = s.level[0] if isinstance(s.level, bytes) else int(s.level)
-                if s.name == CONTROLLER_DIAG_NAME and level >= 2:  # ERROR
-                    reasons.append(s.message)
-
+    out_pos, motor_pos = samples.out_pos, samples.motor_pos
+    status_rows, reasons = samples.status_rows, samples.reasons
     status = np.array(status_rows).reshape(-1, st.SIZE)
     status = status[np.argsort(status[:, st.SIM_TIME], kind="stable")]
     div_rows = np.flatnonzero(status[:, st.DIVERGED] > 0.5)
@@ -151,13 +176,102 @@ def summarize_messages(
 
 
 def read_bag_records(bag_dir: str | os.PathLike[str]) -> Iterable[tuple[str, Any]]:
-    """Decoded ``(topic, message)`` of the summary topics of a bag folder."""
+    """Decoded ``(topic, message)`` of the summary topics of a bag folder (rclpy)."""
     from jem_msgs_py.bag import BagReader
 
     with BagReader(bag_dir) as reader:
         present = [t for t in SUMMARY_TOPICS if t in reader.topics()]
         for topic, msg, _log_time in reader.decoded(topics=present):
             yield topic, msg
+
+
+# -- fast path: the few fields a summary needs, read straight from the CDR bytes ---------------
+#
+# rclpy deserialisation of 120 000 messages (a 40 s run) takes a minute on a busy
+# machine; these readers take the stamp and three doubles of a JointState and the data
+# of a Float64MultiArray from little-endian CDR (XCDR1, as rmw_fastrtps writes it) and
+# fall back to rclpy for anything else. test_sim_runner checks them against rclpy.
+
+_CDR_LE = b"\x00\x01"  # encapsulation: CDR, little endian
+
+
+def _align(off: int, n: int) -> int:
+    return (off + n - 1) & ~(n - 1)
+
+
+def _skip_string(buf: memoryview, off: int) -> int:
+    off = _align(off, 4)
+    (length,) = struct.unpack_from("<I", buf, off)
+    return off + 4 + length
+
+
+def _doubles(buf: memoryview, off: int, limit: int | None = None) -> tuple[np.ndarray, int]:
+    off = _align(off, 4)
+    (count,) = struct.unpack_from("<I", buf, off)
+    off = _align(off + 4, 8) if count else off + 4
+    n = count if limit is None else min(count, limit)
+    return np.frombuffer(buf, dtype="<f8", count=n, offset=off).astype(float), off + 8 * count
+
+
+def joint_state_head(cdr: bytes) -> tuple[int, np.ndarray]:
+    """(stamp [ns], position[:3]) of a serialised sensor_msgs/JointState."""
+    if cdr[:2] != _CDR_LE:
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+
+        msg = deserialize_message(cdr, JointState)
+        return stamp_to_ns(msg.header.stamp), np.asarray(msg.position[:3], dtype=float)
+    buf = memoryview(cdr)[4:]  # offsets align relative to the end of the encapsulation
+    sec, nanosec = struct.unpack_from("<iI", buf, 0)
+    off = _skip_string(buf, 8)  # header.frame_id
+    off = _align(off, 4)
+    (names,) = struct.unpack_from("<I", buf, off)
+    off += 4
+    for _ in range(names):
+        off = _skip_string(buf, off)
+    position, _ = _doubles(buf, off, limit=3)
+    return sec * 1_000_000_000 + nanosec, position
+
+
+def float64_array_data(cdr: bytes) -> np.ndarray:
+    """``data`` of a serialised std_msgs/Float64MultiArray."""
+    if cdr[:2] != _CDR_LE:
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import Float64MultiArray
+
+        return np.asarray(deserialize_message(cdr, Float64MultiArray).data, dtype=float)
+    buf = memoryview(cdr)[4:]
+    (dims,) = struct.unpack_from("<I", buf, 0)
+    off = 4
+    for _ in range(dims):  # MultiArrayDimension: label, size, stride
+        off = _align(_skip_string(buf, off), 4) + 8
+    off = _align(off, 4) + 4  # data_offset
+    data, _ = _doubles(buf, off)
+    return data
+
+
+def collect_bag(bag_dir: str | os.PathLike[str]) -> Samples:
+    """:class:`Samples` of a bag folder, by the fast CDR readers."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from jem_msgs_py.bag import BagReader
+
+    out = Samples()
+    with BagReader(bag_dir) as reader:
+        present = [t for t in SUMMARY_TOPICS if t in reader.topics()]
+        for topic, _type, data, _log_time in reader.messages(topics=present):
+            if topic == T_JOINT_STATES:
+                stamp, pos = joint_state_head(data)
+                out.out_pos[stamp] = pos
+            elif topic == T_MOTOR_STATES:
+                stamp, pos = joint_state_head(data)
+                out.motor_pos[stamp] = pos
+            elif topic == T_STATUS:
+                out.add_status(float64_array_data(data))
+            elif topic == T_DIAGNOSTICS:
+                out.add_diagnostics(deserialize_message(data, DiagnosticArray))
+    return out
 
 
 def _json_safe(value: Any) -> Any:
