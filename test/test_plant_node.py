@@ -142,33 +142,41 @@ def test_lockstep_timeout_exits_1(run_node, params_file, ros_peer):
 
 @pytest.mark.parametrize("executor", ["single_threaded", "events"])
 def test_realtime_safe_state_engages_and_releases(run_node, params_file, ros_peer, executor):
-    ctl = FakeController(ros_peer)
+    ctl = FakeController(ros_peer, tau=np.full(9, 1.0))  # moves the mini arm when released
     plant = _start(
-        run_node, params_file, mode="realtime", effort_timeout_ms=100.0, executor=executor
+        run_node, params_file, mode="realtime", effort_timeout_ms=200.0, executor=executor
     )
     # Starts braked (no command yet), then fresh efforts release the brakes.
     assert ros_peer.spin_until(lambda: len(ctl.states) >= 10, 20), plant.stderr()
     ctl.answering = True
-    ctl.wait_status(lambda s: s["safe_state"] == "false" and int(s["efforts_applied"]) > 50)
+    status = ctl.wait_status(
+        lambda s: s["safe_state"] == "false" and int(s["efforts_applied"]) > 50
+    )
     assert "brakes released" in plant.stderr()
-    # Silence: after 100 ms the plant brakes and says so.
+    entries = int(status["safe_state_entries"])  # 0 unless the host stalled > 200 ms
+    # Silence: after 200 ms the plant brakes and says so.
     ctl.answering = False
     status = ctl.wait_status(lambda s: s["safe_state"] == "true")
-    assert int(status["safe_state_entries"]) == 1 and int(status["missing"]) > 0
-    last = [d for d in ctl.diagnostics if status_values(d, STATUS)][-1]
-    assert level_of(last.status[0]) == ERROR
-    assert "safe state: no valid effort for 100 ms" in plant.stderr()
-    n = len(ctl.states)
-    ros_peer.spin_for(0.2)
-    braked = ctl.states[n:]
-    assert braked, "the plant stopped publishing in the safe state"
-    for msg in braked:  # brakes hold j4..j12: zero velocity, constant angle
+    assert int(status["safe_state_entries"]) == entries + 1 and int(status["missing"]) > 0
+    diag = [d for d in ctl.diagnostics if status_values(d, STATUS)][-1]
+    assert level_of(diag.status[0]) == ERROR
+    assert "safe state: no valid effort for 200 ms" in plant.stderr()
+    # States stamped after that report (same plant clock) are braked states.
+    since = stamp_to_ns(diag.header.stamp)
+    braked = lambda: [m for m in ctl.states if stamp_to_ns(m.header.stamp) > since]  # noqa: E731
+    assert ros_peer.spin_until(lambda: len(braked()) >= 20, 10), "no states in the safe state"
+    held = braked()
+    for msg in held:  # brakes hold j4..j12: zero velocity, constant angle
         assert list(msg.velocity)[3:] == [0.0] * 9
-        assert list(msg.position)[3:] == list(braked[0].position)[3:]
-    # Fresh efforts release it.
+        assert list(msg.position)[3:] == list(held[0].position)[3:]
+    # Fresh efforts release it, and the torque moves the mini arm again.
     ctl.answering = True
     status = ctl.wait_status(lambda s: s["safe_state"] == "false")
-    assert int(status["safe_state_entries"]) == 1
+    assert int(status["safe_state_entries"]) >= entries + 1
+    n = len(ctl.states)
+    assert ros_peer.spin_until(
+        lambda: any(any(v != 0.0 for v in list(m.velocity)[3:]) for m in ctl.states[n:]), 10
+    )
     stamps = [stamp_to_ns(m.header.stamp) for m in ctl.states]
     assert all(b > a for a, b in itertools.pairwise(stamps))
     rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
