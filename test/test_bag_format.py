@@ -224,3 +224,63 @@ def test_reindex_of_a_complete_bag_rewrites_only_metadata(tmp_path: Path) -> Non
     assert (bag / "run_0.mcap").read_bytes() == before
     with BagReader(bag) as reader:
         assert md.load_metadata_yaml((bag / "metadata.yaml").read_text()) == reader.metadata()
+
+
+def test_sink_ignores_stamps_of_topics_on_another_clock(tmp_path: Path) -> None:
+    """A diagnostic stamped with wall time does not stretch a sim-time bag."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    writer = BagWriter(tmp_path, "clocks")
+    sink = RecordingSink(writer, "header", use_stamp=lambda topic: topic != "/diagnostics")
+    sink.declare("/js", "sensor_msgs/msg/JointState", [], "")
+    sink.declare("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", [], "")
+    js = JointState()
+    js.header.stamp.nanosec = 7_000_000
+    diag = DiagnosticArray()
+    diag.header.stamp.sec = 1_797_000_000  # a node's wall clock
+    sink.put("/js", serialize_message(js), 0)
+    sink.put("/diagnostics", serialize_message(diag), 0)
+    sink.close()
+    with BagReader(writer.bag_dir) as reader:
+        assert [m.log_time_ns for m in reader.messages()] == [7_000_000, 7_000_000]
+        assert reader.duration_ns == 0
+
+
+def test_sink_pairs_status_with_its_pose(tmp_path: Path) -> None:
+    """The n-th unstamped status takes the n-th pose stamp, in whichever order they come."""
+    from std_msgs.msg import Float64MultiArray
+
+    writer = BagWriter(tmp_path, "pairs")
+    sink = RecordingSink(writer, "header", stamp_pairs={"/status": "/pose"})
+    sink.declare("/status", "std_msgs/msg/Float64MultiArray", [], "")
+    sink.declare("/pose", "geometry_msgs/msg/PoseStamped", [], "")
+    sink.declare("/js", "sensor_msgs/msg/JointState", [], "")
+
+    def pose(k: int) -> bytes:
+        p = PoseStamped()
+        p.header.stamp.nanosec = k * 1_000_000
+        return serialize_message(p)
+
+    def js(k: int) -> bytes:
+        m = JointState()
+        m.header.stamp.nanosec = k * 1_000_000
+        return serialize_message(m)
+
+    def status(k: int) -> bytes:
+        return serialize_message(Float64MultiArray(data=[float(k)]))
+
+    # Step 0: pose first. Step 1: status first, and the next state (step 2) overtakes it.
+    for topic, data in (
+        ("/js", js(0)),
+        ("/pose", pose(0)),
+        ("/status", status(0)),
+        ("/js", js(1)),
+        ("/status", status(1)),
+        ("/js", js(2)),
+        ("/pose", pose(1)),
+    ):
+        sink.put(topic, data, 0)
+    sink.close()
+    with BagReader(writer.bag_dir) as reader:
+        got = {int(m.message.data[0]): m.log_time_ns for m in reader.decoded(["/status"])}
+    assert got == {0: 0, 1: 1_000_000}

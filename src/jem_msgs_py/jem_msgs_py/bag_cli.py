@@ -184,6 +184,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cmd_reindex(args.bag, keep_damaged=not args.no_backup)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `jem_bag info BAG | head`: the reader left, not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except Exception as exc:  # a bug must still not print a traceback at the user
         print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1

@@ -44,6 +44,9 @@ from jem_msgs_py.bag.writer import BagWriter
 from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_main
 
 DEFAULT_TOPICS = ("/jem/**", "/diagnostics", "/clock")
+DEFAULT_STAMP_TOPICS = ("/clock", "/jem/**")  # stamped with sim time in lockstep runs
+# The controller publishes status (unstamped) and ee_pose (stamped) once per answered state.
+DEFAULT_STAMP_PAIRS = (f"{wire.resolve(wire.STATUS)}={wire.resolve(wire.EE_POSE)}",)
 STREAM_DEPTH = wire_qos.STREAM_DEPTH  # [messages] subscription history: 1 s at 1 kHz
 DRAIN_LIMIT = 256  # [messages] taken per wake-up before other topics get their turn
 
@@ -85,6 +88,20 @@ SPECS: tuple[ParamSpec, ...] = (
         "log time: 'header' = message stamp (sim time in lockstep runs; unstamped messages "
         "take the newest stamp), 'receive' = wall-clock receive time",
         choices=("header", "receive"),
+    ),
+    ParamSpec(
+        "stamp_topics",
+        "string_array",
+        list(DEFAULT_STAMP_TOPICS),
+        "with time_source 'header': topics whose header stamp is the log time (patterns); "
+        "others take the newest stamp (diagnostics carry each node's own clock)",
+    ),
+    ParamSpec(
+        "stamp_pairs",
+        "string_array",
+        list(DEFAULT_STAMP_PAIRS),
+        "with time_source 'header': 'UNSTAMPED=STAMPED' topic pairs published once each per "
+        "step; the n-th UNSTAMPED message is logged at the stamp of the n-th STAMPED one",
     ),
     ParamSpec(
         "flush_period_s",
@@ -134,6 +151,23 @@ def contract_topics(namespace: str = wire.DEFAULT_NAMESPACE) -> dict[str, tuple[
     return {wire.resolve(name, namespace): value for name, value in table.items()}
 
 
+def parse_pairs(entries: Sequence[str]) -> dict[str, str]:
+    """``["/a=/b", ...]`` -> ``{"/a": "/b"}`` (empty entries ignored)."""
+    pairs: dict[str, str] = {}
+    for entry in entries:
+        if not entry:
+            continue
+        left, sep, right = entry.partition("=")
+        if not sep or not left.startswith("/") or not right.startswith("/"):
+            raise ParamError(
+                f"parameter 'stamp_pairs': {entry!r} is not '/unstamped_topic=/stamped_topic'"
+            )
+        if right in pairs.values():
+            raise ParamError(f"parameter 'stamp_pairs': {right} is paired twice")
+        pairs[left] = right
+    return pairs
+
+
 def default_output() -> Path:
     return Path("bags") / datetime.now(timezone.utc).strftime("jem_%Y%m%d_%H%M%S")
 
@@ -165,8 +199,9 @@ class Recorder:
         self.log = node.get_logger()
         try:
             self.selector = TopicSelector(params["topics"], params["exclude_regex"])
+            stamp_selector = TopicSelector(params["stamp_topics"])
         except ValueError as exc:
-            raise ParamError(f"parameter 'topics'/'exclude_regex': {exc}") from None
+            raise ParamError(f"parameter 'topics'/'stamp_topics'/'exclude_regex': {exc}") from None
         output = Path(params["output"]) if params["output"] else default_output()
         try:
             writer = BagWriter(
@@ -180,7 +215,9 @@ class Recorder:
         except BagError as exc:
             raise ParamError(f"parameter 'output': {exc}") from None
         self.bag_dir = writer.bag_dir
-        self.sink = RecordingSink(writer, params["time_source"])
+        self.sink = RecordingSink(
+            writer, params["time_source"], stamp_selector.wants, parse_pairs(params["stamp_pairs"])
+        )
         self._subs: dict[str, Any] = {}  # topic -> subscription
         self._sub_qos: dict[str, Any] = {}
         self._types: dict[str, str] = {}

@@ -11,11 +11,18 @@ Log time (``time_source``):
   ``std_msgs/Header`` or a ``builtin_interfaces/Time`` (``rosgraph_msgs/Clock``)
   is logged at that stamp, read straight from the CDR bytes (offset 4:
   ``int32 sec``, ``uint32 nanosec`` after the 4-byte encapsulation header).
-  An unstamped message (``std_msgs/String`` mode, ``Float64MultiArray``
-  status) takes the newest stamp received before it; one that arrives before
-  any stamped message waits and takes the first stamp. In a lockstep run this
-  is the sim time of the step (the plant stamps state k with t_k, the
-  controller answers with the same stamp), independent of wall-clock jitter.
+  Only topics that ``use_stamp`` accepts count as stamped: ``/diagnostics``
+  is stamped by each node's own clock (wall time in a sim run), so by default
+  it is not. A topic paired with a stamped one in ``stamp_pairs`` (the
+  controller's ``status`` with its ``ee_pose``: both are published once per
+  answered state) takes the stamp of the partner message with the same index,
+  exact whatever order the recorder takes them in. Any other unstamped message
+  (``std_msgs/String`` mode, diagnostics) takes the newest stamp received
+  before it on a stamped topic of the same namespace (a controller's mode
+  change follows its own outputs of that step), else the newest of all; one
+  that arrives before any stamped message waits and takes the first stamp. In a lockstep run this is the sim time of the step (the plant
+  stamps state k with t_k, the controller answers with the same stamp),
+  independent of wall-clock jitter.
 - ``"receive"``: the wall-clock time rmw received the sample, as ``ros2 bag
   record`` without ``--use-sim-time``; the publish time is then the
   publisher's source timestamp (rosbag2's ``send_timestamp``).
@@ -29,6 +36,8 @@ import queue
 import struct
 import threading
 import time
+from collections import deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +45,7 @@ from jem_msgs_py.bag import schemas
 from jem_msgs_py.bag.writer import BagWriter
 
 _STOP = object()
+PAIR_LIMIT = 10_000  # [messages] held for a partner stamp before giving up on the pairing
 _STAMP = struct.Struct("<iI")
 _STAMP_BE = struct.Struct(">iI")
 _STAMP_TYPES = (
@@ -44,6 +54,11 @@ _STAMP_TYPES = (
     "builtin_interfaces/Time",
     "builtin_interfaces/msg/Time",
 )
+
+
+def _parent(topic: str) -> str:
+    """Namespace of a topic: ``/jem/controller/mode`` -> ``/jem/controller``."""
+    return topic.rsplit("/", 1)[0]
 
 
 def is_stamped_type(msg_type: str) -> bool:
@@ -88,14 +103,29 @@ class TopicDecl:
 class RecordingSink:
     """Queue + writer thread around a :class:`BagWriter` (see the module docstring)."""
 
-    def __init__(self, writer: BagWriter, time_source: str = "header") -> None:
+    def __init__(
+        self,
+        writer: BagWriter,
+        time_source: str = "header",
+        use_stamp: Callable[[str], bool] | None = None,
+        stamp_pairs: Mapping[str, str] | None = None,
+    ) -> None:
         if time_source not in ("header", "receive"):
             raise ValueError(f"time_source {time_source!r} is not 'header' or 'receive'")
         self.writer = writer
         self.time_source = time_source
+        self._use_stamp = use_stamp or (lambda _topic: True)
+        # unstamped topic -> stamped topic published once with it per step
+        self._pair_source = dict(stamp_pairs or {})
+        self._pair_of_source = {src: dst for dst, src in self._pair_source.items()}
+        self._spare_stamps: dict[str, deque[int]] = {s: deque() for s in self._pair_of_source}
+        self._pair_wait: dict[str, deque[tuple[bytes, int]]] = {
+            d: deque() for d in self._pair_source
+        }
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._stamped: dict[str, bool] = {}
         self._latest_stamp: int | None = None
+        self._latest_by_parent: dict[str, int] = {}
         self._waiting: list[tuple[str, bytes, int, int | None]] = []  # unstamped, before any stamp
         self.error: str | None = None
         self.written = 0
@@ -138,7 +168,9 @@ class RecordingSink:
                     self.writer.add_topic(
                         item.topic, item.msg_type, item.offers, type_hash=item.type_hash or None
                     )
-                    self._stamped[item.topic] = is_stamped_type(item.msg_type)
+                    self._stamped[item.topic] = self._use_stamp(item.topic) and is_stamped_type(
+                        item.msg_type
+                    )
                 else:
                     self._write(*item)
             except Exception as exc:  # the node reports it and stops
@@ -147,6 +179,11 @@ class RecordingSink:
             if backlog > self.max_backlog:
                 self.max_backlog = backlog
         try:
+            for topic, waiting in self._pair_wait.items():  # partners that never came
+                for data, receive_ns in waiting:
+                    self.writer.write(topic, data, self._latest_stamp or receive_ns)
+                    self.written += 1
+                waiting.clear()
             for topic, data, receive_ns, _ in self._waiting:  # no stamp ever came
                 self.writer.write(topic, data, receive_ns)
                 self.written += 1
@@ -168,9 +205,32 @@ class RecordingSink:
                 self._waiting.clear()
             if self._latest_stamp is None or stamp > self._latest_stamp:
                 self._latest_stamp = stamp
+            parent = _parent(topic)
+            if stamp > self._latest_by_parent.get(parent, -1):
+                self._latest_by_parent[parent] = stamp
             self.writer.write(topic, data, stamp)
+            partner = self._pair_of_source.get(topic)
+            if partner is not None:
+                waiting = self._pair_wait[partner]
+                if waiting:
+                    self.writer.write(partner, waiting.popleft()[0], stamp)
+                    self.written += 1
+                else:
+                    self._spare_stamps[topic].append(stamp)
+        elif topic in self._pair_source:
+            spare = self._spare_stamps[self._pair_source[topic]]
+            if spare:
+                self.writer.write(topic, data, spare.popleft())
+            elif len(self._pair_wait[topic]) < PAIR_LIMIT:
+                self._pair_wait[topic].append((data, receive_ns))
+                return
+            else:  # the partner stream stopped: do not hold messages forever
+                self.writer.write(topic, data, self._latest_stamp or receive_ns)
         elif self._latest_stamp is not None:
-            self.writer.write(topic, data, self._latest_stamp)
+            # The newest stamp of the same node's stamped topics (same namespace), else
+            # the newest of all: a controller's mode change follows its own outputs.
+            stamp = self._latest_by_parent.get(_parent(topic), self._latest_stamp)
+            self.writer.write(topic, data, stamp)
         else:
             self._waiting.append((topic, data, receive_ns, source_ns))
             return
