@@ -20,9 +20,10 @@ Log time (``time_source``):
   (``std_msgs/String`` mode, diagnostics) takes the newest stamp received
   before it on a stamped topic of the same namespace (a controller's mode
   change follows its own outputs of that step), else the newest of all; one
-  that arrives before any stamped message waits and takes the first stamp. In a lockstep run this is the sim time of the step (the plant
-  stamps state k with t_k, the controller answers with the same stamp),
-  independent of wall-clock jitter.
+  that arrives before any stamped message waits and takes the first stamp.
+  In a lockstep run this is the sim time of the step (the plant stamps state
+  k with t_k, the controller answers with the same stamp), independent of
+  wall-clock jitter.
 - ``"receive"``: the wall-clock time rmw received the sample, as ``ros2 bag
   record`` without ``--use-sim-time``; the publish time is then the
   publisher's source timestamp (rosbag2's ``send_timestamp``).
