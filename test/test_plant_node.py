@@ -219,3 +219,44 @@ def test_flood_of_junk_efforts_does_not_stall_the_plant(run_node, params_file, r
     assert plant.alive() and int(status["steps"]) > 0
     rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
     assert rc == 0, plant.stderr()
+
+
+def test_realtime_end_time_exits_0(run_node, params_file, ros_peer):
+    ctl = FakeController(ros_peer)
+    ctl.answering = True
+    plant = _start(run_node, params_file, mode="realtime", end_time=0.3)
+    assert plant.wait(timeout=30) == 0, plant.stderr()
+    assert "end time 0.3 s reached" in plant.stderr()
+
+
+# -- the parameter schema -> physics objects (no ROS) ----------------------------------
+
+
+def test_build_config_defaults_are_the_papers() -> None:
+    from jem_dynamics_sim.dynamics import PlantParams
+    from jem_dynamics_sim.model import Q0, load_model
+    from jem_dynamics_sim.plant_config import build_config, default_values
+
+    model = load_model()
+    cfg = build_config(default_values(), model)
+    assert cfg.plant == PlantParams.from_model(model)  # section 5.1 values, URDF limits
+    np.testing.assert_allclose(cfg.q0, Q0, rtol=0, atol=1e-15)
+    assert cfg.dt_ns == 1_000_000 and cfg.end_step == 0 and cfg.mode == "lockstep"
+    assert cfg.effort_timeout_ns == 50_000_000
+
+
+def test_build_config_limits_end_step_and_bad_dt() -> None:
+    from jem_dynamics_sim.model import load_model
+    from jem_dynamics_sim.plant_config import build_config, default_values
+    from jem_msgs_py.params import ParamError
+
+    model = load_model()
+    values = default_values()
+    values.update(torque_limit=[0.0, 5.0, *[0.0] * 7], end_time=40.0)
+    cfg = build_config(values, model)
+    assert cfg.plant.torque_limit[1] == 5.0
+    assert cfg.plant.torque_limit[0] == model.effortLimit[3]
+    assert cfg.end_step == 40_000  # states 0..40000, t = 0..40 s
+    values.update(dt=1.0000000005e-3)  # 1 000 000.5 ns
+    with pytest.raises(ParamError, match="whole number of nanoseconds"):
+        build_config(values, model)
