@@ -257,6 +257,6 @@ def test_build_config_limits_end_step_and_bad_dt() -> None:
     assert cfg.plant.torque_limit[1] == 5.0
     assert cfg.plant.torque_limit[0] == model.effortLimit[3]
     assert cfg.end_step == 40_000  # states 0..40000, t = 0..40 s
-    values.update(dt=1.0000000005e-3)  # 1 000 000.5 ns
+    values.update(dt=1.0000005e-3)  # 1 000 000.5 ns
     with pytest.raises(ParamError, match="whole number of nanoseconds"):
         build_config(values, model)
