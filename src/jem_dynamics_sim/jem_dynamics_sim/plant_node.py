@@ -38,6 +38,10 @@ realtime
 
 The effort reported for j4..j12 with state k is the torque held over the step
 that ended at t_k (zero at k = 0), or the brake torque while braked.
+
+``executor``: ``single_threaded`` (default) or ``events``
+(``rclpy.experimental.EventsExecutor``); with the latter the node creates no
+QoS-event handlers (ros2/rmw_fastrtps#890, see ``docs/interfaces.md``).
 """
 
 from __future__ import annotations
