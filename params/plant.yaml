@@ -1,8 +1,9 @@
-# Parameters of the plant node jem_plant (see docs/interfaces.md for each one).
-# Run: jem_plant --ros-args --params-file params/plant.yaml
+# Parameters of the plant node jem_plant; tables with types and ranges: docs/interfaces.md,
+# or `jem_plant --help`. Run: jem_plant --ros-args --params-file params/plant.yaml
 jem_plant:
   ros__parameters:
-    # lockstep: wait for the effort answering each state, sim time on /clock (deterministic); realtime: 1 kHz wall-clock loop, zero-order hold of the latest effort
+    # lockstep: wait for the effort answering each state, sim time on /clock (deterministic);
+    # realtime: 1 kHz wall-clock loop, zero-order hold of the latest effort
     mode: "lockstep"
     # step (sample) period [s]
     dt: 0.001
@@ -20,7 +21,8 @@ jem_plant:
     damping_mini: [10.0, 10.0, 10.0, 8.0, 8.0, 8.0, 8.0, 8.0, 8.0]
     # model file (URDF); empty = the one shipped with jem_dynamics_sim
     urdf_path: ""
-    # |effort| bound of j4-j12 [N m]; efforts beyond it are rejected; an entry 0 takes that joint's effort limit from the URDF
+    # |effort| bound of j4-j12 [N m]; efforts beyond it are rejected; an entry 0 takes that
+    # joint's effort limit from the URDF
     torque_limit: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # output-side encoder resolution [rad] (0 = exact)
     output_resolution_rad: 0.0
@@ -44,5 +46,6 @@ jem_plant:
     diagnostics_period_s: 1.0
     # minimum interval between two logs of the same kind of rejected effort [s]
     log_throttle_s: 1.0
-    # rclpy executor: single_threaded, or events (rclpy.experimental.EventsExecutor)
+    # rclpy executor: single_threaded, or events (rclpy.experimental.EventsExecutor, with QoS-
+    # event callbacks off, see docs/interfaces.md)
     executor: "single_threaded"
