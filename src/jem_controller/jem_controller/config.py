@@ -139,8 +139,8 @@ class SwitchingSpec:
     # Default chosen by experiment (docs/controller.md, "Which measure ends vsc"): in this
     # model vsc fails only where J_m loses rank; det A-based measures do not predict it.
     measure: str = "jm_sigma_ratio"
-    enter_below: float = 0.02
-    exit_above: float = 0.03
+    enter_below: float = 0.03
+    exit_above: float = 0.04
     min_dwell_s: float = 0.5
 
     def __post_init__(self) -> None:

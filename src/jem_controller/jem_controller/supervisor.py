@@ -82,9 +82,9 @@ class Supervisor:
             if not np.isfinite(measure):
                 return self.mode == Mode.MCC, ""
             if self.mode != Mode.MCC and measure < spec.enter_below and self._dwell_ok(t):
-                return True, f"{spec.measure} {measure:.4g} < {spec.enter_below:g}"
+                return True, f"{spec.measure} {measure:.6g} < {spec.enter_below:g}"
             if self.mode == Mode.MCC and measure > spec.exit_above and self._dwell_ok(t):
-                return False, f"{spec.measure} {measure:.4g} > {spec.exit_above:g}"
+                return False, f"{spec.measure} {measure:.6g} > {spec.exit_above:g}"
             return self.mode == Mode.MCC, ""
         return False, ""
 
