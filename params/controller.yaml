@@ -21,12 +21,12 @@ jem_controller:
       mode: none                  # none | manual (t_in, t_out) | auto (measure + hysteresis)
       t_in: 8.0                   # [s] manual
       t_out: 15.0                 # [s] manual
-      measure: det_a_rownorm      # auto: normalised singularity measure
-      enter_below: 0.02           # [-] auto: enter mcc below
+      measure: jm_sigma_ratio     # auto: normalised singularity measure (docs/controller.md)
+      enter_below: 0.03           # [-] auto: enter mcc below
       exit_above: 0.04            # [-] auto: leave mcc above
       min_dwell_s: 0.5            # [s] auto: minimum time between switches
     divergence:
-      tau_limit: 5000.0           # [N m]
+      tau_limit: 100.0            # [N m] smallest URDF effort limit
       ee_pos_error_limit_m: 0.05  # [m]
       ee_ori_error_limit_rad: 0.2 # [rad]
     urdf_path: ""                 # empty: the model shipped with jem_dynamics_sim
