@@ -69,14 +69,17 @@ def test_rmc_enforces_the_reaction_null_space_constraint_22(evaluator):
 def test_rmc_end_effector_task_is_exact_only_where_the_projection_allows(evaluator):
     """The printed n_Mm uses J_m^+, not (J_m N_H)^+: the EE error is J_m N_H J_m^+ - U."""
     law = ReactionlessMotionControl(Gains())
+    ee_residuals = []
     for Q, inp in cases(evaluator, n=3):
         qdd = law.acceleration(Q, inp)
+        ee_residuals.append(rel(Q.J_m @ qdd + Q.dJ_qd, inp.ee_acceleration_ref))
         H_pinv = np.linalg.pinv(Q.H_Mm)
         N_H = np.eye(9) - H_pinv @ Q.H_Mm
         task = inp.ee_acceleration_ref - Q.dJ_qd + Q.J_m @ H_pinv @ Q.dH_Mm_qd
         expected = Q.J_m @ (H_pinv @ (Gains().G_M * Q.qd_M - Q.dH_Mm_qd))
         expected = expected + Q.J_m @ N_H @ np.linalg.pinv(Q.J_m) @ task
         np.testing.assert_allclose(Q.J_m @ qdd, expected, atol=1e-9)
+    assert max(ee_residuals) > 1e-3  # the printed (24) does not enforce the EE task exactly
 
 
 def test_mcc_enforces_its_eight_constraints(evaluator):

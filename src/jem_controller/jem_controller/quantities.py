@@ -44,47 +44,25 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+
+from jem_dynamics_sim.model import Q0, load_model
 
 MACRO = slice(0, 3)  # j1..j3, passive flexible
 MINI = slice(3, 12)  # j4..j12, actuated
 TOOL_FRAME = "tool"
 MINI_ROOT_JOINT = "j4"
 
-# The paper's initial configuration (section 5.1), in [rad]: q_M then q_m.
-Q0_PAPER = np.deg2rad([-10.0, 40.0, -110.0, 20.0, 0.0, 0.0, 0.0, 50.0, -50.0, 0.0, 0.0, 45.0])
-
 
 def default_model(urdf_path: str | os.PathLike | None = None) -> pin.Model:
-    """The plant's model (``jem_dynamics_sim.model.load_model``), the controller's model too.
-
-    Falls back to parsing the package URDF directly (gravity set to zero) when the plant
-    package has no model loader.
-    """
-    try:
-        from jem_dynamics_sim.model import load_model
-    except ImportError:
-        load_model = None
-    if load_model is not None:
-        return load_model(urdf_path)
-    if urdf_path is None:
-        import jem_dynamics_sim
-
-        urdf_path = Path(jem_dynamics_sim.__file__).parent / "urdf" / "jem_rms_sfa.urdf"
-    model = pin.buildModelFromUrdf(str(urdf_path))
-    model.gravity.setZero()
-    return model
+    """The plant's model (``jem_dynamics_sim.model.load_model``): the controller's model too."""
+    return load_model(urdf_path)
 
 
 def initial_configuration() -> np.ndarray:
-    """The paper's initial configuration q0 (12,) [rad] (the plant's ``Q0`` when available)."""
-    try:
-        from jem_dynamics_sim.model import Q0
-    except ImportError:
-        return Q0_PAPER.copy()
+    """The paper's initial configuration q0 (12,) [rad] (section 5.1), as the plant uses it."""
     return np.array(Q0, dtype=float)
 
 
