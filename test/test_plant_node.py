@@ -121,10 +121,11 @@ def test_lockstep_rejects_and_counts_junk_while_running(run_node, params_file, r
     ctl.answer(type(s0)(sec=0, nanosec=DT_NS), effort=nine)  # answers no published state
     ctl.answer(s0)  # the valid one, last
     ctl.answering = True
-    status = ctl.wait_status(lambda s: int(s["steps"]) >= 100, timeout=30)
+    # The last diagnostics (sent at exit): states 0..100 each answered once, 100 steps.
+    status = ctl.wait_status(lambda s: int(s["efforts_applied"]) >= 101, timeout=30)
     for reason in ("nan", "inf", "names", "count", "limit", "missing", "stamp"):
         assert int(status[f"rejected_{reason}"]) >= 1, (reason, status)
-    assert int(status["efforts_applied"]) == 101  # states 0..100, each answered once
+    assert int(status["efforts_applied"]) == 101 and int(status["steps"]) == 100
     # Junk was never applied: state 1 reports the valid torque held over step 0.
     assert list(ctl.states[1].effort)[3:] == [1.0] * 9
     assert plant.wait(timeout=10) == 0  # end_time 0.1 s reached
