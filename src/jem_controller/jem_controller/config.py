@@ -67,8 +67,9 @@ def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
 class Gains:
     """Feedback gains and damping of section 5.1 (diagonal matrices as vectors).
 
-    K_p [1/s^2] and K_d [1/s] act on the 6-D end-effector error [m; rad] (eq. (12)); G_M [1/s]
-    scales qd_M into the vibration-suppression wrench (eq. (21)); G_m [1/s] is the momentum
+    K_p [1/s^2] and K_d [1/s] act on the 6-D end-effector error [m; rad] (eq. (12)); G_M
+    [N m s/rad, printed as 1/s] scales qd_M into the vibration-suppression torque (eqs. (21),
+    (22)); G_m [1/s] is the momentum
     feedback of mcc (eq. (20)); D_m [N m s/rad] cancels the plant's mini-arm damping; D_mc
     [N m s/rad] is the control damping, applied as damping (-D_mc qd_m) unless
     D_mc_sign = "printed" (the paper's +D_mc, which feeds energy in; see docs/controller.md).

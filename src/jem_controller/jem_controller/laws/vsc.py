@@ -33,7 +33,8 @@ class VibrationSuppressionControl(Law):
         J_pinv = np.linalg.pinv(J)  # 9x6
         N_J = np.eye(9) - J_pinv @ J  # projector onto ker J_m
         primary = J_pinv @ (inp.ee_acceleration_ref - Q.dJ_qd)  # (26), [rad/s^2]
-        # (27): G_M qd_M [1/s * rad/s] and the drifts [N m] share units once divided by H [kg m^2].
+        # (27): G_M qd_M [N m s/rad * rad/s = N m] is a torque like the drifts [N m]; H_Mm^+
+        # [1/(kg m^2)] turns the sum into a joint acceleration [rad/s^2].
         wrench = self.gains.G_M * Q.qd_M - Q.dH_Mm_qd + H @ (J_pinv @ Q.dJ_qd)
         n_J = N_J @ (np.linalg.pinv(H) @ wrench)
         return primary + n_J
