@@ -108,17 +108,26 @@ def test_bad_params_file_exits_2_with_one_line(params_file, params: dict, named:
 class FakePlant:
     """Publishes states like jem_plant and collects the controller's outputs."""
 
-    def __init__(self, peer) -> None:
+    def __init__(self, peer, recorder: bool = True) -> None:
         self.peer = peer
         self.joint = peer.publisher(JointState, _t(topics.JOINT_STATES), qos.STATE_QOS)
         self.motor = peer.publisher(JointState, _t(topics.MOTOR_STATES), qos.STATE_QOS)
         self.efforts = peer.subscribe(JointState, _t(topics.EFFORT_COMMAND), qos.COMMAND_QOS)
+        # A second effort subscriber stands for the recorder: with wait_for_subscribers = 1
+        # the node holds the first state until the plant and the recorder are matched.
+        if recorder:
+            self.add_recorder()
         out = qos.CONTROLLER_OUTPUT_QOS
         self.poses = peer.subscribe(PoseStamped, _t(topics.EE_POSE), out)
         self.desired = peer.subscribe(PoseStamped, _t(topics.EE_POSE_DESIRED), out)
         self.momentum = peer.subscribe(Vector3Stamped, _t(topics.MOMENTUM), out)
         self.status = peer.subscribe(Float64MultiArray, _t(topics.STATUS), out)
         self.diagnostics = peer.subscribe(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+
+    def add_recorder(self) -> None:
+        self.recorded_efforts = self.peer.subscribe(
+            JointState, _t(topics.EFFORT_COMMAND), qos.COMMAND_QOS
+        )
 
     def connected(self, timeout: float = 20.0) -> bool:
         return self.peer.spin_until(
@@ -159,7 +168,8 @@ def _states(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def _start(run_node, params_file, **params) -> object:
-    path = params_file(NODE, {"state_timeout_ms": 300.0, **params})
+    # wait_for_subscribers: nothing is published before this peer is matched (no flakes).
+    path = params_file(NODE, {"state_timeout_ms": 300.0, "wait_for_subscribers": 1, **params})
     return run_node("jem_controller", "--ros-args", "--params-file", str(path))
 
 
@@ -202,6 +212,26 @@ def test_answers_each_state_exactly_as_the_library(
     assert "mode vsc" in node.stderr()
     rc, elapsed = node.stop()
     assert rc == 0 and elapsed < 1.0, node.stderr()
+
+
+@pytest.mark.ros
+def test_first_state_is_held_until_the_outputs_are_matched(run_node, ros_peer, params_file) -> None:
+    node = _start(run_node, params_file)  # wait_for_subscribers: 1 (+1 on the effort)
+    plant = FakePlant(ros_peer, recorder=False)  # the plant alone: one effort subscriber
+    assert plant.connected(), node.stderr()
+    (q0, v0), (q1, v1) = _states(2)
+    plant.send(0, q0, v0)
+    plant.send(1, q1, v1)
+    ros_peer.spin_for(1.5)
+    assert plant.efforts == [] and plant.status == []  # held, the "recorder" is missing
+    assert "commanding stopped" not in node.stderr()  # holding is not a stale state
+    plant.add_recorder()
+    assert ros_peer.spin_until(
+        lambda: len(plant.efforts) >= 2 and len(plant.recorded_efforts) >= 2, 20
+    ), node.stderr()
+    assert plant.effort_stamps() == [0, DT_NS]  # the late subscriber got every answer too
+    assert "outputs matched" in node.stderr()
+    node.stop()
 
 
 @pytest.mark.ros

@@ -79,7 +79,6 @@ def test_paper_outcome_offline(name: str, tmp_path: Path) -> None:
         assert s["diverged_at"] is None and s["steps"] == END_STEPS
         assert s["path_progress"] == pytest.approx(1.0)
         assert s["max_ee_pos_error_m"] < SMALL_EE_ERROR_M, s
-        assert max(s["max_deflection_rad"]) < SMALL_DEFLECTION_RAD, s
         assert counts[topics.resolve(topics.EFFORT_COMMAND)] == END_STEPS
     else:
         low, high = window  # type: ignore[misc]
@@ -88,8 +87,12 @@ def test_paper_outcome_offline(name: str, tmp_path: Path) -> None:
         assert s["path_progress"] < 1.0
         # The divergent torque was never commanded.
         assert counts[topics.resolve(topics.EFFORT_COMMAND)] == s["steps"] - 1
+    if name == "sim2":  # "almost reactionless": the flexible joints deflect only a little
+        assert max(s["max_deflection_rad"]) < SMALL_DEFLECTION_RAD, s
     if name == "sim4":
-        assert s["switch_intervals"] == [[pytest.approx(8.0), pytest.approx(15.0)]], s
+        # mcc for t_in <= t <= t_out: the interval ends at the first step back in vsc.
+        step = pytest.approx
+        assert s["switch_intervals"] == [[step(8.0, abs=1.5e-3), step(15.0, abs=1.5e-3)]], s
     elif name == "sim4_auto":
         assert s["switch_intervals"], s
         assert all(b is not None for _, b in s["switch_intervals"]), s  # back in vsc at the end

@@ -242,6 +242,7 @@ class ControllerNode:
             )
             if self.outputs_ready:
                 self.log.info(f"outputs matched ({self.wait_for} subscriber(s) each)")
+                self.last_state_wall = time.monotonic()  # the hold was not a stale state
                 if self._hold_timer is not None:
                     self._hold_timer.cancel()
         return self.outputs_ready
