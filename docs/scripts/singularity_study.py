@@ -21,7 +21,9 @@ The two extra diagnostics:
 
 Optional model variants (written to a temporary URDF, the shipped file is not touched):
 ``--sfa-mount-deg PHI`` turns the SFA about the wrist-roll axis (origin rpy of j7), which
-is the same as starting j7 at PHI instead of the paper's 0 deg; ``--urdf`` takes any file.
+is the same as starting j7 at PHI instead of the paper's 0 deg; ``--j7-xyz X Y Z`` moves z7
+relative to z6 (e.g. ``0.75 0.1 0``: the 0.1 m displacement out of the arm's plane instead of
+in it); ``--urdf`` takes any file.
 ``--vsc restricted`` replaces H_Mm^+ in (27) by N_J (H_Mm N_J)^+, the inverse that makes
 the vibration-suppression constraint (22) hold exactly (what the paper's text claims).
 
@@ -173,6 +175,13 @@ def sample_index(run: Run, t: float) -> int:
     return int(np.argmin(np.abs(np.asarray(run.t) - t)))
 
 
+def crossings(run: Run) -> str:
+    """Sample times [s] at which raw det A has changed sign since the previous sample."""
+    d = np.sign(np.asarray(run.measures["det_a"]))
+    t = np.asarray(run.t)[1:][d[1:] != d[:-1]]
+    return ", ".join(f"{x:.1f}" for x in t) if t.size else "none"
+
+
 def print_report(runs: list[Run]) -> None:
     print(
         "sim law  path  outcome                         J_m ratio  max defl j1,j2,j3 [deg]"
@@ -202,6 +211,7 @@ def print_report(runs: list[Run]) -> None:
         mins = {n: min(r.measures[n]) for n in ("vs_sigma_ratio", "a_sigma_ratio", "det_a_rownorm")}
         print("minimum over the run: " + ", ".join(f"{k} {v:.3e}" for k, v in mins.items()))
         print(f"maximum vib_growth over the run: {max(r.measures['vib_growth']):+.3e} 1/s")
+        print("det A changes sign (between samples) at t = " + crossings(r) + " s")
 
 
 def plot(runs: list[Run], path: Path, title: str) -> None:
@@ -241,13 +251,20 @@ def plot(runs: list[Run], path: Path, title: str) -> None:
     fig.savefig(path, dpi=110)
 
 
-def variant_urdf(base: Path, mount_deg: float, out_dir: Path) -> Path:
-    """Copy of ``base`` with the SFA turned by mount_deg about the wrist-roll axis (j7 rpy)."""
+def variant_urdf(
+    base: Path, mount_deg: float | None, j7_xyz: list[float] | None, out_dir: Path
+) -> Path:
+    """Copy of ``base`` with the j7 origin changed: rpy (mount_deg about the wrist-roll axis,
+    i.e. the SFA turned about z6) and/or xyz (where z7 sits relative to z6) [m]."""
     tree = ET.parse(base)
     for joint in tree.getroot().findall("joint"):
         if joint.get("name") == "j7":
-            joint.find("origin").set("rpy", f"{math.radians(mount_deg):.9f} 0 0")
-    path = out_dir / f"jem_rms_sfa_mount{mount_deg:g}.urdf"
+            origin = joint.find("origin")
+            if mount_deg is not None:
+                origin.set("rpy", f"{math.radians(mount_deg):.9f} 0 0")
+            if j7_xyz is not None:
+                origin.set("xyz", " ".join(f"{x:g}" for x in j7_xyz))
+    path = out_dir / "jem_rms_sfa_variant.urdf"
     tree.write(path)
     return path
 
@@ -260,6 +277,14 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         default=None,
         help="turn the SFA about the wrist-roll axis by this angle [deg]",
+    )
+    p.add_argument(
+        "--j7-xyz",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="origin of j7 in the wrist-roll link [m] (shipped: 0.75 0 0.1)",
     )
     p.add_argument("--sims", default="1,2,3,4", help="comma-separated subset of 1,2,3,4")
     p.add_argument("--end-time", type=float, default=40.0, help="simulated time [s]")
@@ -289,8 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     urdf = a.urdf or default_urdf_path()
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            if a.sfa_mount_deg is not None:
-                urdf = variant_urdf(urdf, a.sfa_mount_deg, Path(tmp))
+            if a.sfa_mount_deg is not None or a.j7_xyz is not None:
+                urdf = variant_urdf(urdf, a.sfa_mount_deg, a.j7_xyz, Path(tmp))
             model = load_model(urdf)
         except (ModelError, OSError, ET.ParseError) as exc:
             print(f"singularity_study: {exc}", file=sys.stderr)
@@ -299,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
     variant = "shipped URDF" if a.urdf is None else a.urdf.name
     if a.sfa_mount_deg is not None:
         variant += f", SFA mount {a.sfa_mount_deg:g} deg"
+    if a.j7_xyz is not None:
+        variant += ", j7 at (" + ", ".join(f"{x:g}" for x in a.j7_xyz) + ") m"
     print(f"model: {variant}; vsc null-space inverse: {a.vsc}")
     print_report(runs)
     if a.figure is not None:
