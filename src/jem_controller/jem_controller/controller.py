@@ -24,7 +24,13 @@ from jem_controller.laws import (
     VibrationSuppressionControl,
     ee_reference_acceleration,
 )
-from jem_controller.measures import Measures, compute_measures
+from jem_controller.measures import (
+    Measures,
+    compute_measure,
+    compute_measures,
+    det_a,
+    jm_sigma_ratio,
+)
 from jem_controller.path import StraightLinePath, orientation_error
 from jem_controller.quantities import Quantities, QuantityEvaluator
 from jem_controller.supervisor import Supervisor, SwitchEvent
@@ -71,7 +77,7 @@ class Controller:
         Q0 = self.evaluator.evaluate(q_init, np.zeros(12))
         # The path starts at the end-effector pose of the first measured state.
         self.path = StraightLinePath(config.path, Q0.ee_position, Q0.ee_rotation)
-        self.det_a_start = compute_measures(Q0).det_a
+        self.det_a_start = det_a(Q0)
         base = Mode.RMC if config.law == "rmc" else Mode.VSC
         self.supervisor = Supervisor(config.switching, base_mode=base)
         g = config.gains
@@ -82,11 +88,18 @@ class Controller:
         }
         self.detector = DivergenceDetector(config.divergence)
         self.last_quantities: Quantities | None = None
-        self.last_measures: Measures | None = None
 
     @property
     def mode(self) -> Mode:
         return self.supervisor.mode
+
+    @property
+    def last_measures(self) -> Measures | None:
+        """Every measure at the last step's state (computed on demand: the step itself forms
+        only the supervisor's measure and the two the status carries)."""
+        if self.last_quantities is None:
+            return None
+        return compute_measures(self.last_quantities, self.det_a_start)
 
     @property
     def events(self) -> list[SwitchEvent]:
@@ -106,8 +119,15 @@ class Controller:
         if q_motor is not None:
             _state("q_motor", q_motor)
         Q = self.evaluator.evaluate(q, v)
-        meas = compute_measures(Q, self.det_a_start)
-        measure = float(getattr(meas, self.config.switching.measure))
+        # Only what this step uses: det A and sigma ratio of J_m (status), the supervisor's
+        # measure (usually one of the two). The other diagnostics: ``last_measures``.
+        det = det_a(Q)
+        jm_ratio = jm_sigma_ratio(Q.J_m)
+        name = self.config.switching.measure
+        if name == "jm_sigma_ratio":
+            measure = jm_ratio
+        else:
+            measure = compute_measure(Q, name, self.det_a_start, det=det)
         ref = self.path(t)
 
         if self.config.law == "mcc":
@@ -136,8 +156,8 @@ class Controller:
         st = np.zeros(status.SIZE)
         st[status.MODE] = float(mode)
         st[status.MEASURE] = measure
-        st[status.DET_A] = meas.det_a
-        st[status.JM_SIGMA_RATIO] = meas.jm_sigma_ratio
+        st[status.DET_A] = det
+        st[status.JM_SIGMA_RATIO] = jm_ratio
         st[status.EE_POS_ERROR] = pos_err
         st[status.EE_ORI_ERROR] = ori_err
         st[status.PATH_PROGRESS] = ref.progress
@@ -146,7 +166,6 @@ class Controller:
         st[status.DIVERGED] = 0.0 if div is None else 1.0
 
         self.last_quantities = Q
-        self.last_measures = meas
         return ControlOutput(
             tau=np.asarray(tau, dtype=float),
             mode=mode,

@@ -20,6 +20,11 @@ depends on the choice of units. The normalised measures remove that:
   ``l_ref`` [m] (kinematic singularity; ``l_ref`` = 1 m by default) [-].
 - ``ax_sigma_ratio`` sigma_min / sigma_max of the row-normalised mcc matrix
   A_x = [J_m; H_bm_yz] (8x9) [-].
+
+Cost: :func:`compute_measures` takes five SVDs and a determinant (~200 us); the controller
+needs per step only the supervisor's measure and the two the status array carries (det A and
+the J_m conditioning), so it calls :func:`compute_measure` (one determinant and one
+values-only SVD, ~35 us for the default measure) and forms the full set only on demand.
 """
 
 from __future__ import annotations
@@ -64,6 +69,47 @@ def sigma_ratio(A: np.ndarray) -> float:
 def matrix_a(Q: Quantities) -> np.ndarray:
     """A = [J_m; H_Mm] (9x9), rows [m; 1; kg m^2] per rad."""
     return np.vstack([Q.J_m, Q.H_Mm])
+
+
+def det_a(Q: Quantities) -> float:
+    """det A = det [J_m; H_Mm] [kg^3 m^9] (section 4.3)."""
+    return float(np.linalg.det(np.vstack([Q.J_m, Q.H_Mm])))
+
+
+def jm_sigma_ratio(J_m: np.ndarray, l_ref: float = 1.0) -> float:
+    """sigma_min / sigma_max of J_m (6x9), angular rows scaled by ``l_ref`` [m] [-]."""
+    if l_ref != 1.0:
+        J_m = J_m.copy()
+        J_m[3:] *= l_ref  # angular rows [rad/rad] -> [m/rad]
+    return sigma_ratio(J_m)
+
+
+def compute_measure(
+    Q: Quantities,
+    name: str,
+    det_a_start: float | None = None,
+    l_ref: float = 1.0,
+    det: float | None = None,
+) -> float:
+    """One measure of :class:`Measures` by field name, without computing the others.
+
+    ``det`` is det A when the caller has it already. The det A-based measures and
+    ``jm_sigma_ratio`` are formed directly; the other names fall back to
+    :func:`compute_measures` (same values).
+    """
+    if name == "jm_sigma_ratio":
+        return jm_sigma_ratio(Q.J_m, l_ref)
+    if name in ("det_a", "det_a_relative", "det_a_rownorm"):
+        d = det_a(Q) if det is None else det
+        if name == "det_a":
+            return d
+        if name == "det_a_relative":
+            if det_a_start is None or det_a_start == 0.0:
+                return float("nan")
+            return abs(d / det_a_start)
+        row_norms = np.linalg.norm(np.vstack([Q.J_m, Q.H_Mm]), axis=1)
+        return abs(d) / float(np.prod(row_norms)) if np.all(row_norms > 0) else 0.0
+    return float(getattr(compute_measures(Q, det_a_start, l_ref), name))
 
 
 def compute_measures(
