@@ -1,4 +1,4 @@
-"""Singularity measures: definitions, unit invariance, and the planar start pose."""
+"""Singularity measures: definitions, unit invariance, and the (non-)planar start pose."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import pytest
 
 from jem_controller.measures import compute_measures, row_normalised, sigma_ratio
 from jem_controller.quantities import QuantityEvaluator, default_model, initial_configuration
+from jem_dynamics_sim.model import default_urdf_path, load_model
 
 
 @pytest.fixture(scope="module")
@@ -52,15 +53,29 @@ def test_normalised_measures_do_not_depend_on_units(evaluator):
     assert np.isnan(m.det_a_relative)  # no start value given
 
 
-def test_planar_start_pose_is_singular_for_det_a_but_not_for_j_m(evaluator):
-    """At the paper's q0 in this model all pitch axes are parallel: [J_m; H_Mm] is singular.
+def _in_plane_z7_model(tmp_path):
+    """The model with the z6-z7 displacement in the arm's plane (the first estimate)."""
+    text = default_urdf_path().read_text()
+    origin = '<origin xyz="0.75 0.1 0" rpy="0 0 0"/>'  # j7, docs/model.md
+    assert text.count(origin) == 1
+    text = text.replace(origin, '<origin xyz="0.75 0 0.1" rpy="0 0 0"/>')
+    path = tmp_path / "in_plane_z7.urdf"
+    path.write_text(text)
+    return load_model(path)
 
-    The raw det A is then rounding noise (about 1e-8 with rows up to 1e4 kg m^2), which the
-    row-normalised measures expose; J_m itself is well conditioned.
+
+def test_in_plane_z6_z7_offset_makes_det_a_blind_at_the_start_pose(evaluator, tmp_path):
+    """With every pitch axis parallel and the z6-z7 offset in the same plane, q0 is planar:
+    [J_m; H_Mm] is singular by structure (docs/singularity-study.md), raw det A is rounding
+    noise. The shipped model displaces z7 out of that plane, so det A carries information,
+    while J_m is well conditioned in both.
     """
-    Q0 = evaluator.evaluate(initial_configuration(), np.zeros(12))
-    m0 = compute_measures(Q0)
-    assert m0.a_sigma_ratio < 1e-12 and m0.det_a_rownorm < 1e-12
-    assert m0.jm_sigma_ratio > 0.03 and m0.ax_sigma_ratio > 1e-3
+    planar = QuantityEvaluator(_in_plane_z7_model(tmp_path))
+    m_planar = compute_measures(planar.evaluate(initial_configuration(), np.zeros(12)))
+    assert m_planar.a_sigma_ratio < 1e-12 and m_planar.det_a_rownorm < 1e-12
+    m0 = compute_measures(evaluator.evaluate(initial_configuration(), np.zeros(12)))
+    assert m0.a_sigma_ratio > 1e-7 and m0.vs_sigma_ratio > 1e-7
+    for m in (m_planar, m0):
+        assert m.jm_sigma_ratio > 0.03 and m.ax_sigma_ratio > 1e-3
     for Q in random_quantities(evaluator, n=3):
         assert compute_measures(Q).a_sigma_ratio > 1e-9  # generic poses are not singular

@@ -45,7 +45,8 @@ def _sym(M: np.ndarray) -> np.ndarray:
 def test_energy_is_conserved_without_dampers_over_40_s(model):
     """Kinetic + spring energy, no damping, no torque, 40 000 RK4 steps of 1 ms.
 
-    Tolerance: largest relative drift < 1e-9 (measured 1.6e-10, E0 = 211 J).
+    Tolerance: largest relative drift < 2e-9 (measured 2.9e-10, E0 = 209 J; it is RK4's
+    truncation error, which depends on the model and state: a variant model gave 5.7e-9).
     """
     q0, v0 = _perturbed_state()
     plant = FlexibleJointPlant(model, PlantParams(**NO_DAMPING), q0, v0, q_motor_macro=Q0[PASSIVE])
@@ -58,7 +59,7 @@ def test_energy_is_conserved_without_dampers_over_40_s(model):
         if k % 50 == 49:
             drift = max(drift, abs(plant.energy() - E0))
     assert plant.t == pytest.approx(40.0)
-    assert drift / E0 < 1e-9
+    assert drift / E0 < 2e-9
     assert plant.dissipated_energy == 0.0
 
 

@@ -121,7 +121,7 @@
   <joint name="j7" type="revolute">
     <parent link="link6"/>
     <child link="link7"/>
-    <origin xyz="0.75 0 0.1" rpy="0 0 0"/>
+    <origin xyz="0.75 0.1 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-3.141593" upper="3.141593" effort="100" velocity="0.5"/>
   </joint>
