@@ -23,6 +23,18 @@ from jem_controller.quantities import Quantities
 from jem_msgs_py.status import Mode
 
 
+def right_pinv(A: np.ndarray) -> np.ndarray:
+    """A^+ = A^T (A A^T)^{-1} of a wide matrix of full row rank (m x n, m < n).
+
+    Equal to the SVD pseudo-inverse while A has full row rank, at a fraction of its cost:
+    one m x m symmetric solve (the Gram matrix is symmetric, so solve(A A^T, A)^T =
+    A^T (A A^T)^{-1}). An exactly rank-deficient A raises ``LinAlgError``, which the
+    controller turns into a non-finite torque (a divergence), as the blow-up of the SVD
+    pseudo-inverse near rank loss would be.
+    """
+    return np.linalg.solve(A @ A.T, A).T
+
+
 def ee_reference_acceleration(Q: Quantities, ref: Reference, gains: Gains) -> np.ndarray:
     """Eq. (12): dV_e^ref = dV_e^d + K_d (V_e^d - V_e) + K_p (xi_e^d - xi_e), (6,).
 

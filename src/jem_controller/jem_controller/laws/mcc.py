@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jem_controller.laws.base import Law, LawInput
+from jem_controller.laws.base import Law, LawInput, right_pinv
 from jem_controller.quantities import Quantities
 from jem_msgs_py.status import Mode
 
@@ -46,4 +46,4 @@ class MomentumConservationControl(Law):
                 self.momentum_wrench(Q, inp.momentum_hold) - Q.dH_bm_qd[YZ],  # [N]
             ]
         )
-        return np.linalg.pinv(A) @ rhs
+        return right_pinv(A) @ rhs

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jem_controller.laws.base import Law, LawInput
+from jem_controller.laws.base import Law, LawInput, right_pinv
 from jem_controller.quantities import Quantities
 from jem_msgs_py.status import Mode
 
@@ -30,9 +30,9 @@ class ReactionlessMotionControl(Law):
 
     def acceleration(self, Q: Quantities, inp: LawInput) -> np.ndarray:
         J, H = Q.J_m, Q.H_Mm
-        H_pinv = np.linalg.pinv(H)  # 9x3 [1/(kg m^2)]
+        H_pinv = right_pinv(H)  # 9x3 [1/(kg m^2)]
         N_H = np.eye(9) - H_pinv @ H  # projector onto the reaction null space
         primary = H_pinv @ (self.gains.G_M * Q.qd_M - Q.dH_Mm_qd)  # (23)
         task = inp.ee_acceleration_ref - Q.dJ_qd + J @ (H_pinv @ Q.dH_Mm_qd)
-        n_Mm = N_H @ (np.linalg.pinv(J) @ task)  # (24)
+        n_Mm = N_H @ (right_pinv(J) @ task)  # (24)
         return primary + n_Mm

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jem_controller.laws.base import Law, LawInput
+from jem_controller.laws.base import Law, LawInput, right_pinv
 from jem_controller.quantities import Quantities
 from jem_msgs_py.status import Mode
 
@@ -30,11 +30,11 @@ class VibrationSuppressionControl(Law):
 
     def acceleration(self, Q: Quantities, inp: LawInput) -> np.ndarray:
         J, H = Q.J_m, Q.H_Mm
-        J_pinv = np.linalg.pinv(J)  # 9x6
+        J_pinv = right_pinv(J)  # 9x6
         N_J = np.eye(9) - J_pinv @ J  # projector onto ker J_m
         primary = J_pinv @ (inp.ee_acceleration_ref - Q.dJ_qd)  # (26), [rad/s^2]
         # (27): G_M qd_M [N m s/rad * rad/s = N m] is a torque like the drifts [N m]; H_Mm^+
         # [1/(kg m^2)] turns the sum into a joint acceleration [rad/s^2].
         wrench = self.gains.G_M * Q.qd_M - Q.dH_Mm_qd + H @ (J_pinv @ Q.dJ_qd)
-        n_J = N_J @ (np.linalg.pinv(H) @ wrench)
+        n_J = N_J @ (right_pinv(H) @ wrench)
         return primary + n_J
