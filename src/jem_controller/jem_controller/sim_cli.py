@@ -8,6 +8,9 @@
   controller's divergence exit;
 - ``--offline``: the same plant and controller code in this one process, no ROS
   graph; same bag layout, same topics, log time = sim time.
+- ``--plant hil``: ``jem_hil_target`` and ``jem_hil_bridge`` in place of the plant
+  (the target seeded from the scenario's ``jem_plant`` section, stepped; see
+  ``runner/hil.py`` and ``docs/hil-protocol.md``).
 
 Output (``DIR`` is the bag folder; its name names the bag)::
 
@@ -106,12 +109,8 @@ def run(args: argparse.Namespace) -> int:
     from jem_msgs_py.bag import BagError
     from jem_msgs_py.params import ParamError
 
-    if args.plant == "hil":
-        print(
-            "jem_sim: --plant hil is not implemented yet (run jem_hil_bridge with the "
-            "controller by hand)",
-            file=sys.stderr,
-        )
+    if args.plant == "hil" and args.offline:
+        print("jem_sim: --plant hil needs the ROS graph; drop --offline", file=sys.stderr)
         return EXIT_USAGE
     try:
         end_override = check_end_time(args.end_time)
@@ -131,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(not args.quiet)
     if not args.quiet:
         mode = "offline" if args.offline else "ROS graph, lockstep"
+        if args.plant == "hil":
+            mode = "ROS graph, HIL target and bridge"
         print(
             f"jem_sim: {scenario.name} ({config.law}, {config.path.length_m:g} m), "
             f"{setup.end_time_s:g} s, {mode} -> {bag_dir}",
@@ -156,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
             end_time_s=setup.end_time_s,
             end_time_override=end_override,
             progress=None if args.quiet else progress,
+            plant=args.plant,
         )
         outcome, wall_s, failure = graph.outcome, graph.wall_s, graph.message
         bad = {n: c for n, c in graph.exit_codes.items() if c not in (0, EXIT_DIVERGED, None)}

@@ -20,6 +20,11 @@ Run order and the end of a run:
    stopped last, writes its queue and closes the bag.
 
 Ctrl-C (or SIGTERM) of ``jem_sim`` stops the nodes the same way.
+
+With ``plant="hil"`` the target and the bridge (:mod:`.hil`) take the plant's
+place: started recorder, controller, bridge, target; the bridge's exit 0 at
+``end_time`` completes the run (the stepped target ends on its own at the same
+time, with exit 0); stopped bridge, target, controller, recorder.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from jem_controller.runner import hil
 from jem_controller.runner.procs import ManagedProcess, console_command, wait_any
 from jem_controller.runner.scenario import Scenario
 from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
@@ -50,9 +56,13 @@ NODE_MODULES = {
     PLANT_NODE: "jem_dynamics_sim.plant_node",
     CONTROLLER_NODE: "jem_controller.controller_node",
     RECORDER_NODE: "jem_msgs_py.recorder_node",
+    hil.TARGET_NODE: hil.TARGET_MODULE,
+    hil.BRIDGE_NODE: hil.BRIDGE_MODULE,
 }
 START_ORDER = (RECORDER_NODE, CONTROLLER_NODE, PLANT_NODE)
 STOP_ORDER = (PLANT_NODE, CONTROLLER_NODE, RECORDER_NODE)
+HIL_START_ORDER = (RECORDER_NODE, CONTROLLER_NODE, hil.BRIDGE_NODE, hil.TARGET_NODE)
+HIL_STOP_ORDER = (hil.BRIDGE_NODE, hil.TARGET_NODE, CONTROLLER_NODE, RECORDER_NODE)
 
 
 class RunInterruptedError(Exception):
@@ -72,11 +82,23 @@ def _param_arg(name: str, value: object) -> str:
     return f"{name}:={text}"
 
 
-def node_argv(node: str, scenario: Scenario, bag_dir: Path, end_time: float | None) -> list[str]:
-    """Command line of one node: its console script, the scenario file, the run's overrides."""
+def node_argv(
+    node: str,
+    scenario: Scenario,
+    bag_dir: Path,
+    end_time: float | None,
+    params_files: dict[str, Path] | None = None,
+) -> list[str]:
+    """Command line of one node: its console script, the scenario file (or the node's
+    generated params file, ``params_files``), the run's overrides."""
     argv = console_command(node, NODE_MODULES[node])
-    argv += ["--ros-args", "--params-file", str(scenario.path)]
+    path = (params_files or {}).get(node, scenario.path)
+    argv += ["--ros-args", "--params-file", str(path)]
     overrides: dict[str, object] = {}
+    if node == hil.BRIDGE_NODE:
+        overrides.update(hil.BRIDGE_OVERRIDES)
+    if node in (hil.TARGET_NODE, hil.BRIDGE_NODE) and end_time is not None:
+        overrides[PLANT_END_TIME] = end_time
     if node == PLANT_NODE:
         overrides.update(PLANT_OVERRIDES)
         if end_time is not None:
@@ -157,14 +179,19 @@ def run_graph(
     progress: Callable[[float, float], None] | None = None,
     drain_s: float = 1.0,
     stop_timeouts_s: tuple[float, float] = (5.0, 2.0),
+    plant: str = "sim",
 ) -> GraphResult:
-    """Run ``scenario`` as three node processes; node logs go to ``bag_dir/logs/``.
+    """Run ``scenario`` as three node processes (four with ``plant="hil"``: target and
+    bridge for the plant); node logs go to ``bag_dir/logs/``.
 
     ``progress(sim_time_s, end_time_s)`` is called a few times a second while the
     plant runs (``None``: no progress, and the runner itself stays off the graph).
     """
     log_dir = bag_dir / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
+    is_hil = plant == "hil"
+    params_files = hil.write_hil_params(scenario, log_dir) if is_hil else None
+    primary = hil.BRIDGE_NODE if is_hil else PLANT_NODE  # its exit 0 completes the run
     env = dict(os.environ)
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     env["PYTHONUNBUFFERED"] = "1"  # a node's last words reach its log
@@ -177,12 +204,12 @@ def run_graph(
     try:
         if progress is not None:
             clock = ClockProgress()
-        for node in START_ORDER:
+        for node in HIL_START_ORDER if is_hil else START_ORDER:
             log = open(log_dir / f"{node}.log", "wb")  # noqa: SIM115 (closed in finally)
             logs[node] = log
             proc = ManagedProcess(
                 node,
-                node_argv(node, scenario, bag_dir, end_time_override),
+                node_argv(node, scenario, bag_dir, end_time_override, params_files),
                 env=env,
                 stdout=log.fileno(),
                 stderr=subprocess.STDOUT,
@@ -201,9 +228,11 @@ def run_graph(
             else:
                 wait_any(list(procs.values()), 0.1)
             exited = {n: p.poll() for n, p in procs.items() if p.poll() is not None}
+            if is_hil and exited.get(hil.TARGET_NODE) == 0:
+                del exited[hil.TARGET_NODE]  # a stepped target ends after its last answer
             if not exited:
                 continue
-            if exited.get(PLANT_NODE) == 0 and len(exited) == 1:
+            if exited.get(primary) == 0 and len(exited) == 1:
                 result.outcome = "completed"
             elif exited.get(CONTROLLER_NODE) == EXIT_DIVERGED:
                 result.outcome = "diverged"
@@ -225,7 +254,7 @@ def run_graph(
         try:
             if clock is not None:
                 clock.close()
-            for node in STOP_ORDER:
+            for node in HIL_STOP_ORDER if is_hil else STOP_ORDER:
                 proc = procs.get(node)
                 if proc is None:
                     continue
