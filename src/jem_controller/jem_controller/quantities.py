@@ -111,6 +111,9 @@ class QuantityEvaluator:
         self.tool_id = model.getFrameId(TOOL_FRAME)
         self.mini_root = model.getJointId(MINI_ROOT_JOINT)
         self._zero = np.zeros(model.nv)
+        # Strict lower triangles of the diagonal blocks, filled from the upper (crba's).
+        self._il3 = np.tril_indices(3, -1)
+        self._il9 = np.tril_indices(9, -1)
 
     def subtree_com_acceleration(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """B(v, v): mini-arm CoM acceleration at zero joint acceleration (3,) [m/s^2].
@@ -123,55 +126,66 @@ class QuantityEvaluator:
         return R @ self._aux.acom[self.mini_root]
 
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Quantities:
-        """All quantities at the measured output-side state q (12,) [rad], v (12,) [rad/s]."""
+        """All quantities at the measured output-side state q (12,) [rad], v (12,) [rad/s].
+
+        Pinocchio passes per call: ``computeAllTerms`` (M, nle, joint Jacobians, kinematics),
+        ``computeCoriolisMatrix`` (C, and the joint Jacobian time variation ``data.dJ`` as a
+        by-product: the same ov x J columns ``computeJointJacobiansTimeVariation`` forms, so
+        that pass is not repeated), the subtree CoM Jacobian from the kinematics already in
+        ``data``, and the two CoM-acceleration passes of the polarisation (on ``_aux``).
+        """
         model, data = self.model, self.data
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
+        q = np.array(q, dtype=float)  # copies: Quantities keeps the state it was made from
+        v = np.array(v, dtype=float)
+        v_m = v[MINI]
 
         # Inertia matrix, nonlinear effects, joint Jacobians and kinematics in one pass.
         pin.computeAllTerms(model, data, q, v)
-        M = np.triu(data.M) + np.triu(data.M, 1).T  # crba fills the upper triangle only
-        nle = data.nle.copy()  # C(q, v) v (gravity is zero in this model)
-        pin.updateFramePlacements(model, data)
+        M = data.M  # crba fills the upper triangle only; H_Mm lies in it
+        H_M = M[MACRO, MACRO].copy()
+        H_M[self._il3] = H_M.T[self._il3]
+        H_m = M[MINI, MINI].copy()
+        H_m[self._il9] = H_m.T[self._il9]
+        H_Mm = M[MACRO, MINI].copy()
+        c_m = data.nle[MINI].copy()  # C(q, v) v of the mini rows (gravity is zero here)
+        oMf = pin.updateFramePlacement(model, data, self.tool_id)
         J = pin.getFrameJacobian(model, data, self.tool_id, pin.LOCAL_WORLD_ALIGNED)
-        oMf = data.oMf[self.tool_id]
         ee_position = oMf.translation.copy()
         ee_rotation = oMf.rotation.copy()
 
-        # dM/dt = C + C^T (Pinocchio's C satisfies the skew-symmetry property).
+        # dM/dt = C + C^T (Pinocchio's C satisfies the skew-symmetry property); only the
+        # macro-mini block times qd_m: (C_Mm + C_mM^T) qd_m.
         C = pin.computeCoriolisMatrix(model, data, q, v)
-        dM = C + C.T
-        dH_Mm_qd = dM[MACRO, MINI] @ v[MINI]  # [kg m^2/s * rad/s] = [N m]
-
-        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        dH_Mm_qd = C[MACRO, MINI] @ v_m + C[MINI, MACRO].T @ v_m  # [kg m^2/s * rad/s] = [N m]
         dJ = pin.getFrameJacobianTimeVariation(model, data, self.tool_id, pin.LOCAL_WORLD_ALIGNED)
         dJ_qd = dJ @ v
 
-        # Mini-arm momentum coupling: total mass of the j4 subtree times its CoM Jacobian.
-        Jc = pin.jacobianSubtreeCenterOfMass(model, self._aux, q, self.mini_root)
-        mass = float(self._aux.mass[self.mini_root])  # [kg]
+        # Mini-arm momentum coupling: total mass of the j4 subtree times its CoM Jacobian
+        # (from the kinematics of computeAllTerms above).
+        Jc = pin.jacobianSubtreeCenterOfMass(model, data, self.mini_root)
+        mass = float(data.mass[self.mini_root])  # [kg]
         H_bm = mass * Jc[:, MINI]  # [kg m]
         x = np.zeros_like(v)
-        x[MINI] = v[MINI]
+        x[MINI] = v_m
         drift = 0.25 * (
             self.subtree_com_acceleration(q, v + x) - self.subtree_com_acceleration(q, v - x)
         )
         dH_bm_qd = mass * drift  # [kg m/s^2] = [N]
 
         return Quantities(
-            q=q.copy(),
-            v=v.copy(),
-            H_M=M[MACRO, MACRO],
-            H_Mm=M[MACRO, MINI],
-            H_m=M[MINI, MINI],
+            q=q,
+            v=v,
+            H_M=H_M,
+            H_Mm=H_Mm,
+            H_m=H_m,
             dH_Mm_qd=dH_Mm_qd,
-            c_m=nle[MINI],
+            c_m=c_m,
             J_m=J[:, MINI].copy(),
             dJ_qd=dJ_qd,
             ee_velocity=J @ v,
             H_bm=H_bm,
             dH_bm_qd=dH_bm_qd,
-            p_m=H_bm @ v[MINI],
+            p_m=H_bm @ v_m,
             ee_position=ee_position,
             ee_rotation=ee_rotation,
         )
