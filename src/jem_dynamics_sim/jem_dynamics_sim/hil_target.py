@@ -145,14 +145,15 @@ class Target:
         if sent is None or sent[0] != cmd.state_time_ns:
             self._drop("unknown_state", f"answers state {cmd.state_seq}, not sent recently")
             return None
-        order = self.cmd_seq.check(cmd.seq)
-        if order is not None:
-            self._drop(order, f"sequence {cmd.seq} after {self.cmd_seq.last}")
-            return None
         over = np.abs(cmd.tau) > self.cfg.plant.plant.torque_limit
         if over.any():
             i = int(np.flatnonzero(over)[0])
             self._drop("limit", f"j{i + 4} torque {cmd.tau[i]:.6g} N m beyond its limit")
+            return None
+        # Order last: an otherwise invalid packet must not advance the sequence.
+        order = self.cmd_seq.check(cmd.seq)
+        if order is not None:
+            self._drop(order, f"sequence {cmd.seq} after {self.cmd_seq.last}")
             return None
         self.rtt.add(rx_ns - sent[1])
         self.last_valid_rx_ns = rx_ns
