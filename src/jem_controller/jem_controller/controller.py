@@ -62,7 +62,7 @@ def _state(name: str, x: np.ndarray, n: int = 12) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.shape != (n,):
         raise ValueError(f"{name}: expected shape ({n},), got {x.shape}")
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():  # the method: a third of np.all's call overhead
         raise ValueError(f"{name}: non-finite value")
     return x
 
@@ -149,7 +149,7 @@ class Controller:
         pos_err = float(np.linalg.norm(ref.position - Q.ee_position))
         ori_err = float(np.linalg.norm(orientation_error(ref.rotation, Q.ee_rotation)))
         div = self.detector.check(t, tau, pos_err, ori_err)
-        tau_max = float(np.max(np.abs(tau))) if np.all(np.isfinite(tau)) else float("inf")
+        tau_max = float(np.abs(tau).max()) if np.isfinite(tau).all() else float("inf")
         if div is not None:
             tau = np.zeros(9)  # never command a diverged torque; the run stops
 

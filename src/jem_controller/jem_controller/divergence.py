@@ -35,7 +35,7 @@ class DivergenceDetector:
         """The reason the state is diverged, or None (stateless)."""
         spec = self.spec
         tau = np.asarray(tau, dtype=float)
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             bad = int(np.flatnonzero(~np.isfinite(tau))[0])
             return f"non-finite torque on j{bad + 4}"
         i = int(np.argmax(np.abs(tau)))

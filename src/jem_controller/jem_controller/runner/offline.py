@@ -38,7 +38,7 @@ from jem_controller.runner.recording import declare_topics, recorded_topics
 from jem_controller.runner.scenario import Scenario
 from jem_msgs_py import topics
 from jem_msgs_py.bag import BagWriter
-from jem_msgs_py.convert import ConversionError, make_joint_state, ns_to_stamp
+from jem_msgs_py.convert import ConversionError, fill_joint_state, make_joint_state, ns_to_stamp
 
 PROGRESS_EVERY = 500  # steps between progress calls
 
@@ -80,25 +80,30 @@ def run_offline(
     mode = None
     result = OfflineResult(outcome="completed", steps=0)
     tau = setup.initial_tau()
+    # One message of each plant topic, refilled per step as the plant node does (each is
+    # serialised inside ``record`` before the next refill).
+    clock_msg = Clock()
+    motor_msg = make_joint_state(0, topics.JOINT_NAMES)
+    joint_msg = make_joint_state(0, topics.JOINT_NAMES)
     try:
         for k in range(setup.n_states):
             stamp_ns = k * setup.dt_ns
-            stamp = ns_to_stamp(stamp_ns)
             meas = sensors.measure(plant, tau)
-            record(topics.CLOCK, Clock(clock=stamp), stamp_ns)
-            motor_msg = make_joint_state(
-                stamp,
-                topics.JOINT_NAMES,
-                position=meas.motor_position,
-                velocity=meas.motor_velocity,
-                effort=meas.joint_effort,
+            clock_msg.clock = ns_to_stamp(stamp_ns)
+            record(topics.CLOCK, clock_msg, stamp_ns)
+            fill_joint_state(
+                motor_msg,
+                stamp_ns,
+                meas.motor_position,
+                meas.motor_velocity,
+                meas.joint_effort,
             )
-            joint_msg = make_joint_state(
-                stamp,
-                topics.JOINT_NAMES,
-                position=meas.output_position,
-                velocity=meas.output_velocity,
-                effort=meas.joint_effort,
+            fill_joint_state(
+                joint_msg,
+                stamp_ns,
+                meas.output_position,
+                meas.output_velocity,
+                meas.joint_effort,
             )
             record(motor_states, motor_msg, stamp_ns)
             record(joint_states, joint_msg, stamp_ns)

@@ -34,6 +34,20 @@ from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag import schemas
 from jem_msgs_py.bag.errors import BagError
 
+_SERIALIZE: Any = None
+
+
+def _serializer() -> Any:
+    """``rclpy.serialization.serialize_message``, imported once on first use (the raw-bytes
+    API of this module works without rclpy; a per-message import costs ~2 us)."""
+    global _SERIALIZE
+    if _SERIALIZE is None:
+        from rclpy.serialization import serialize_message
+
+        _SERIALIZE = serialize_message
+    return _SERIALIZE
+
+
 PROFILE = "ros2"
 LIBRARY = "jem_msgs_py.bag 0.1.0 (rosbag2-compatible, mcap python)"
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # [bytes] uncompressed, as rosbag2's default
@@ -205,9 +219,7 @@ class BagWriter:
 
     def write_message(self, topic: str, msg: Any, log_time_ns: int) -> None:
         """Serialise ``msg`` with ``rclpy.serialization`` and append it."""
-        from rclpy.serialization import serialize_message
-
-        self.write(topic, serialize_message(msg), log_time_ns)
+        self.write(topic, _serializer()(msg), log_time_ns)
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (survives a process kill)."""
