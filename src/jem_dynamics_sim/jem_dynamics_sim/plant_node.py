@@ -29,7 +29,9 @@ realtime
     valid effort (zero-order hold) and publishes the states stamped by the ROS
     clock. Counts ``missing`` (a cycle without a new effort), ``late`` (an
     effort answering an older state than the newest one published) and
-    ``overruns`` (a cycle started more than one period late). No valid effort
+    ``overruns`` (a cycle started more than one period late), and the wake-up
+    lateness of every cycle (``cycle_late_p99_us``, ``cycle_late_max_us`` in the
+    diagnostics: the loop's jitter, :mod:`jem_dynamics_sim.cycle_stats`). No valid effort
     for ``effort_timeout_ms`` -> safe state: zero torque and the brakes on
     j4..j12 (:mod:`jem_dynamics_sim.brakes`), a WARN log and an ERROR
     diagnostics level; an effort answering a state published after the brakes
@@ -80,6 +82,7 @@ from jem_msgs_py.params import (
 )
 
 from .brakes import BrakedArm
+from .cycle_stats import LatenessHistogram
 from .model import ModelError, load_model
 from .plant_config import PLANT_SPECS, PlantConfig, build_config
 from .sensors import Sensors
@@ -128,6 +131,7 @@ class PlantNode(Node):
         self._limit = self.cfg.plant.torque_limit
         self._lock = threading.Lock()
         self.counters = diagnostics.Counters(COUNTERS)
+        self.lateness = LatenessHistogram()  # realtime loop wake-up lateness
         self._last_log: dict[str, float] = {}
         self._tau = np.zeros(len(topics.ACTIVE_JOINT_NAMES))  # [N m] held torque
         self._k = 0
@@ -255,6 +259,10 @@ class PlantNode(Node):
             "safe_state": braked,
             **counts,
         }
+        if self.cfg.mode == "realtime":
+            with self._lock:
+                values["cycle_late_p99_us"] = round(self.lateness.quantile_us(0.99), 1)
+                values["cycle_late_max_us"] = round(self.lateness.max_us, 1)
         status = diagnostics.diagnostic_status(
             f"{self.get_name()}: plant", level, message, values, HARDWARE_ID
         )
@@ -382,7 +390,10 @@ class PlantNode(Node):
             now = time.monotonic_ns()
             if now < deadline:
                 time.sleep((deadline - now) * 1e-9)
-            elif now - deadline > period:
+                now = time.monotonic_ns()
+            with self._lock:
+                self.lateness.add(now - deadline)  # this cycle's jitter [ns]
+            if now - deadline > period:
                 self._count("overruns")
                 if now - deadline > RESYNC_PERIODS * period:
                     deadline = now  # a stall (e.g. suspended): do not burst to catch up
