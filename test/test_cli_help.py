@@ -5,7 +5,14 @@ from __future__ import annotations
 import pytest
 from helpers import CONSOLE_SCRIPTS, run_cli
 
-NODES_WITH_PARAMETERS = ("jem_plant", "jem_controller", "jem_recorder", "jem_replay")
+NODES_WITH_PARAMETERS = (
+    "jem_plant",
+    "jem_controller",
+    "jem_recorder",
+    "jem_replay",
+    "jem_hil_bridge",
+    "jem_hil_target",
+)
 
 
 @pytest.mark.parametrize("name", CONSOLE_SCRIPTS)
@@ -23,7 +30,9 @@ def test_node_help_lists_parameters(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", ["jem_hil_bridge", "jem_hil_target"])
-def test_hil_scripts_say_not_implemented(name: str) -> None:
-    result = run_cli(name, timeout=60)
+def test_hil_scripts_refuse_a_bad_port_in_one_line(name: str) -> None:
+    result = run_cli(name, "--ros-args", "-p", "port:=0", timeout=60)
     assert result.returncode == 2
-    assert result.stderr.strip() == f"{name}: not implemented yet (issue: hardware in the loop)"
+    assert result.stderr.strip().splitlines() == [
+        f"{name}: parameter 'port': 0 is out of range [1, 65535]"
+    ]
