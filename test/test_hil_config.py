@@ -1,0 +1,97 @@
+"""HIL parameters: shipped params files, builders, the runner's seeding of the target (no ROS)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from jem_controller.runner.hil import BRIDGE_NODE, TARGET_NODE, hil_sections
+from jem_controller.runner.scenario import load_scenario
+from jem_dynamics_sim.hil_config import (
+    BRIDGE_SPECS,
+    PHYSICS_PARAMS,
+    TARGET_SPECS,
+    build_bridge_config,
+    build_target_config,
+)
+from jem_dynamics_sim.plant_config import PLANT_SPECS
+from jem_msgs_py.params import ParamError, check_params_file, validate_value
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _defaults(specs) -> dict:
+    return {s.name: validate_value(s, s.default) for s in specs}
+
+
+@pytest.mark.parametrize(
+    "node,specs,file",
+    [
+        ("jem_hil_bridge", BRIDGE_SPECS, "hil_bridge.yaml"),
+        ("jem_hil_target", TARGET_SPECS, "hil_target.yaml"),
+    ],
+)
+def test_shipped_params_files_hold_the_defaults(node, specs, file) -> None:
+    path = REPO / "params" / file
+    check_params_file(str(path), node, specs, "/jem")
+    values = yaml.safe_load(path.read_text())[node]["ros__parameters"]
+    assert set(values) == {s.name for s in specs}
+    for spec in specs:
+        np.testing.assert_array_equal(validate_value(spec, values[spec.name]), spec.default)
+
+
+def test_target_physics_are_the_plants() -> None:
+    plant = {s.name: s for s in PLANT_SPECS}
+    target = {s.name: s for s in TARGET_SPECS}
+    for name in PHYSICS_PARAMS:
+        assert target[name] == plant[name]
+    cfg = build_target_config(_defaults(TARGET_SPECS))
+    assert cfg.mode == "realtime" and cfg.plant.dt_ns == 1_000_000
+    assert cfg.link.bind == ("127.0.0.1", 47002) and cfg.link.peer == ("127.0.0.1", 47001)
+    assert cfg.command_timeout_ns == 50_000_000
+    bridge = build_bridge_config(_defaults(BRIDGE_SPECS))
+    assert bridge.link.bind == ("127.0.0.1", 47001) and bridge.link.peer == ("127.0.0.1", 47002)
+    np.testing.assert_array_equal(bridge.torque_limit, cfg.plant.plant.torque_limit)
+
+
+@pytest.mark.parametrize("address", ["localhost", "1.2.3", "300.1.1.1", ""])
+def test_addresses_must_be_dotted_ipv4(address: str) -> None:
+    values = _defaults(BRIDGE_SPECS)
+    values["target_address"] = address
+    with pytest.raises(ParamError, match="'target_address'"):
+        build_bridge_config(values)
+
+
+def test_runner_seeds_the_target_from_the_plant_section(tmp_path: Path) -> None:
+    scenario = load_scenario(REPO / "params" / "scenarios" / "sim2.yaml")
+    sections = hil_sections(scenario)
+    target, bridge = sections[TARGET_NODE], sections[BRIDGE_NODE]
+    assert target["mode"] == "stepped"
+    assert target["end_time"] == 40.0 and target["dt"] == 0.001
+    assert target["torque_limit"] == bridge["torque_limit"] == [10000.0] * 9
+    assert "lockstep_min_subscribers" not in target  # plant timing does not apply
+    assert target["bridge_port"] == bridge["port"] and bridge["target_port"] == target["port"]
+    assert target["port"] != bridge["port"]
+    for node, params in sections.items():
+        path = tmp_path / f"{node}.yaml"
+        path.write_text(yaml.safe_dump({node: {"ros__parameters": params}}))
+        specs = TARGET_SPECS if node == TARGET_NODE else BRIDGE_SPECS
+        check_params_file(str(path), node, specs, "/jem")
+        by_name = {s.name: s for s in specs}
+        for name, value in params.items():
+            validate_value(by_name[name], value)
+
+
+def test_scenario_hil_sections_override_the_seed(tmp_path: Path) -> None:
+    doc = yaml.safe_load((REPO / "params" / "scenarios" / "sim2.yaml").read_text())
+    doc["jem_hil_target"] = {"ros__parameters": {"mode": "realtime", "port": 40001}}
+    doc["jem_hil_bridge"] = {"ros__parameters": {"port": 40002}}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    sections = hil_sections(load_scenario(path))
+    assert sections[TARGET_NODE]["mode"] == "realtime"
+    assert sections[TARGET_NODE]["port"] == 40001 == sections[BRIDGE_NODE]["target_port"]
+    assert sections[BRIDGE_NODE]["port"] == 40002 == sections[TARGET_NODE]["bridge_port"]
