@@ -2,6 +2,8 @@
 
 Figures are measured in one run on one machine, so ratios between them are
 meaningful; absolute numbers depend on the machine and its load (printed too).
+The issue's figures are gathered under ``figures`` at the top of the file, next to
+their ``targets``; every bench's own output follows under its name.
 """
 
 from __future__ import annotations
@@ -14,7 +16,33 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ("bench_plant", "bench_controller", "bench_bag", "bench_plant_node")
+BENCHES = (
+    "bench_offline",
+    "bench_graph",
+    "bench_plant",
+    "bench_controller",
+    "bench_bag",
+    "bench_plant_node",
+)
+# The issue's figures (docs/performance.md), lifted to the top level: key -> (bench, key).
+FIGURES = {
+    "offline_steps_per_s": ("bench_offline", "offline_steps_per_s"),
+    "lockstep_realtime_factor": ("bench_graph", "lockstep_realtime_factor"),
+    "realtime_jitter_p99_us": ("bench_graph", "realtime_jitter_p99_us"),
+    "realtime_jitter_max_us": ("bench_graph", "realtime_jitter_max_us"),
+    "late_effort_fraction": ("bench_graph", "late_effort_fraction"),
+    "bag_loss": ("bench_graph", "bag_loss"),
+    "recorder_msgs_per_s": ("bench_graph", "recorder_msgs_per_s"),
+    "rss_growth_mb": ("bench_graph", "rss_growth_mb"),
+}
+TARGETS = {
+    "offline_steps_per_s": 20_000,
+    "lockstep_realtime_factor": 2.0,
+    "realtime_jitter_p99_us": 200.0,
+    "late_effort_fraction": 0.001,
+    "bag_loss": 0,
+    "rss_growth_mb": 5.0,
+}
 
 
 def _load(name: str):
@@ -41,6 +69,14 @@ def main() -> int:
             failed.append(name)
             results[name] = {"error": f"{type(exc).__name__}: {exc}"}
         print(json.dumps(results[name], indent=2), flush=True)
+    figures = {}
+    for key, (bench, sub) in FIGURES.items():
+        value = results.get(bench, {})
+        figures[key] = value.get(sub) if isinstance(value, dict) else None
+    results = {"figures": figures, "targets": TARGETS, **results}
+    results["machine"]["load_average_1m_end"] = os.getloadavg()[0]
+    print("== figures (targets in docs/performance.md)")
+    print(json.dumps(figures, indent=2))
     (HERE / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {HERE / 'results.json'}")
     return 1 if failed else 0

@@ -1,0 +1,224 @@
+"""The ROS graph: lockstep realtime factor, realtime jitter, bag loss, recorder rate, RSS.
+
+Plant, controller and recorder run as separate processes in a private ROS domain, as a
+user runs them:
+
+- lockstep: ``jem_sim run SCENARIO --end-time T`` for a short and a long T; the
+  realtime factor is (T_long - T_short) / (wall_long - wall_short), so process start-up,
+  discovery and the bag's closing cancel out. The recorder's sustained rate is the
+  difference of the bags' message counts over the same wall-time difference (it kept up
+  with the graph, so this is a lower bound of what it can take).
+- realtime: the three nodes started directly (``jem_sim`` runs the plant in lockstep),
+  the plant with ``mode:=realtime`` for ``--realtime-s`` seconds. From the plant's last
+  diagnostics in the bag: the 1 kHz loop's wake-up lateness p99/max (its jitter), late
+  efforts (answers to an older state than the newest published) and cycles without a new
+  effort, per step; bag loss is states the plant published minus states in the bag
+  (joint and motor states; the realtime plant publishes no ``/clock``). The resident
+  memory of each node is sampled from ``/proc`` once a second; its growth is the last
+  sample minus the first one 5 s after the plant started (start-up allocations excluded).
+
+    python bench/bench_graph.py [--realtime-s 20] [--rss-minutes 10]
+
+``--rss-minutes 10`` makes the realtime run the issue's 10-minute memory test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from jem_msgs_py.bag import BagReader
+from jem_msgs_py.diagnostics import status_values
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "params" / "scenarios" / "sim2.yaml"
+BIN = Path(sys.executable).parent
+PLANT_STATUS = "jem_plant: plant"
+# What the realtime plant publishes per cycle (/clock only in lockstep: realtime runs on
+# the wall clock).
+PLANT_TOPICS = ("/jem/joint_states", "/jem/motor_states")
+
+
+def _env(domain: int) -> dict[str, str]:
+    return dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        RCUTILS_COLORIZED_OUTPUT="0",
+        PYTHONUNBUFFERED="1",
+    )
+
+
+def _bag_figures(bag: Path) -> dict:
+    """Message counts per topic and the plant's last diagnostics values of a bag."""
+    with BagReader(bag) as reader:
+        counts = {name: t.message_count for name, t in reader.topics().items()}
+        plant: dict[str, str] = {}
+        for m in reader.decoded(["/diagnostics"]):
+            values = status_values(m.message, PLANT_STATUS)
+            if values:
+                plant = values
+    return {"counts": counts, "plant": plant}
+
+
+def _lockstep_run(end_time_s: float, out: Path, env: dict[str, str]) -> tuple[float, dict]:
+    args = [str(BIN / "jem_sim"), "run", str(SCENARIO), "--out", str(out)]
+    args += ["--end-time", f"{end_time_s:g}", "--quiet"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"jem_sim exited {proc.returncode}: {proc.stderr.decode()[-300:]}")
+    return wall, _bag_figures(out)
+
+
+def lockstep(domain: int, short_s: float = 1.0, long_s: float = 4.0) -> dict:
+    """Realtime factor and recorder rate of lockstep runs of Sim 2 (vsc)."""
+    env = _env(domain)
+    with tempfile.TemporaryDirectory() as tmp:
+        w1, f1 = _lockstep_run(short_s, Path(tmp) / "short", env)
+        w2, f2 = _lockstep_run(long_s, Path(tmp) / "long", env)
+    dw = w2 - w1
+    n1, n2 = sum(f1["counts"].values()), sum(f2["counts"].values())
+    return {
+        "lockstep_realtime_factor": (long_s - short_s) / dw,
+        "recorder_msgs_per_s": (n2 - n1) / dw,
+        "lockstep_wall_s": {f"{short_s:g}": w1, f"{long_s:g}": w2},
+        "lockstep_bag_messages": n2,
+    }
+
+
+def _rss_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0  # kB -> MB
+    except OSError:
+        return None
+    return None
+
+
+def realtime(
+    domain: int, seconds: float, warmup_s: float = 5.0, plant_executor: str = "single_threaded"
+) -> dict:
+    """Jitter, late efforts, bag loss and RSS growth of a realtime run of Sim 2."""
+    env = _env(domain)
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "realtime"
+        ros = ["--ros-args", "--params-file", str(SCENARIO)]
+        cmds = {
+            "jem_recorder": [str(BIN / "jem_recorder"), *ros, "-p", f"output:={bag}"],
+            "jem_controller": [str(BIN / "jem_controller"), *ros],
+            "jem_plant": [
+                str(BIN / "jem_plant"),
+                *ros,
+                "-p",
+                "mode:=realtime",
+                "-p",
+                f"end_time:={seconds:g}",
+                "-p",
+                f"executor:={plant_executor}",
+            ],
+        }
+        procs: dict[str, subprocess.Popen] = {}
+        rss: dict[str, list[tuple[float, float]]] = {name: [] for name in cmds}
+        try:
+            for name, cmd in cmds.items():
+                procs[name] = subprocess.Popen(
+                    cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                )
+                time.sleep(1.0)  # the recorder and the controller subscribe before the plant
+            t0 = time.monotonic()
+            plant = procs["jem_plant"]
+            while plant.poll() is None and time.monotonic() - t0 < seconds + 60.0:
+                now = time.monotonic() - t0
+                for name, proc in procs.items():
+                    mb = _rss_mb(proc.pid) if proc.poll() is None else None
+                    if mb is not None:
+                        rss[name].append((now, mb))
+                time.sleep(1.0)
+            if plant.poll() is None:
+                raise RuntimeError("jem_plant did not stop at its end_time")
+            if plant.returncode != 0:
+                raise RuntimeError(f"jem_plant exited {plant.returncode}")
+        finally:
+            for name in ("jem_plant", "jem_controller", "jem_recorder"):
+                proc = procs.get(name)
+                if proc is not None and proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+                    try:
+                        proc.wait(timeout=10.0)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+                        proc.wait()
+        if procs["jem_recorder"].returncode != 0:
+            raise RuntimeError(f"jem_recorder exited {procs['jem_recorder'].returncode}")
+        figures = _bag_figures(bag)
+    p = figures["plant"]
+    if not p:
+        raise RuntimeError("no plant diagnostics in the bag")
+    steps = max(int(p["steps"]), 1)
+    published = int(p["states_published"])
+    growth = {}
+    for name, samples in rss.items():
+        after = [mb for t, mb in samples if t >= warmup_s]
+        growth[name] = after[-1] - after[0] if len(after) >= 2 else None
+    return {
+        "realtime_seconds": seconds,
+        "realtime_plant_executor": plant_executor,
+        "realtime_jitter_p99_us": float(p["cycle_late_p99_us"]),
+        "realtime_jitter_max_us": float(p["cycle_late_max_us"]),
+        "late_effort_fraction": int(p["late"]) / steps,
+        "missing_effort_fraction": int(p["missing"]) / steps,
+        "overruns": int(p["overruns"]),
+        "realtime_steps": steps,
+        "bag_loss": sum(published - figures["counts"].get(t, 0) for t in PLANT_TOPICS),
+        "bag_loss_by_topic": {t: published - figures["counts"].get(t, 0) for t in PLANT_TOPICS},
+        "efforts_received": int(p["efforts_received"]),
+        "efforts_applied": int(p["efforts_applied"]),
+        "rss_growth_mb": growth,
+        "rss_window_s": max(seconds - warmup_s, 0.0),
+    }
+
+
+def run(realtime_s: float = 20.0, plant_executor: str = "single_threaded") -> dict:
+    domain = random.SystemRandom().randrange(1, 200)
+    return {**lockstep(domain), **realtime(domain, realtime_s, plant_executor=plant_executor)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--realtime-s", type=float, default=20.0, help="realtime run length [s]")
+    ap.add_argument("--rss-minutes", type=float, default=None, help="realtime run of N minutes")
+    ap.add_argument(
+        "--plant-executor", choices=("single_threaded", "events"), default="single_threaded"
+    )
+    ap.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
+    args = ap.parse_args(argv)
+    seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
+    if not seconds > 6.0:
+        print("bench_graph: the realtime run must be longer than 6 s", file=sys.stderr)
+        return 2
+    try:
+        if args.realtime_only:
+            domain = random.SystemRandom().randrange(1, 200)
+            figures = realtime(domain, seconds, plant_executor=args.plant_executor)
+        else:
+            figures = run(seconds, args.plant_executor)
+    except RuntimeError as exc:
+        print(f"bench_graph: {exc}", file=sys.stderr)
+        return 1
+    for key, value in figures.items():
+        print(f"{key:28s} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
