@@ -183,7 +183,8 @@ def test_cli_bad_input(tmp_path: Path) -> None:
     out = str(tmp_path / "out")
     sim2 = str(SCENARIOS / "sim2.yaml")
     _one_line_exit_2(run_cli("jem_sim", "run", str(tmp_path / "x.yaml"), "--out", out), "not found")
-    _one_line_exit_2(run_cli("jem_sim", "run", sim2, "--out", out, "--plant", "hil"), "hil")
+    hil_offline = run_cli("jem_sim", "run", sim2, "--out", out, "--plant", "hil", "--offline")
+    _one_line_exit_2(hil_offline, "hil")
     _one_line_exit_2(run_cli("jem_sim", "run", sim2, "--out", out, "--end-time", "-1"), "end-time")
     doc = yaml.safe_load(Path(sim2).read_text())
     doc["jem_controller"]["ros__parameters"]["gains"] = {"K_p": [1.0]}
