@@ -6,7 +6,7 @@ runs -- cut to ``--end-time`` simulated seconds, and divides the steps by the wa
 (the bag is written to a temporary folder and deleted). ``--profile`` prints a cProfile
 excerpt of one law instead.
 
-    python bench/bench_offline.py [--end-time 2.0] [--profile vsc]
+    python bench/bench_offline.py [--end-time 2.0] [--repeats 2] [--profile vsc]
 """
 
 from __future__ import annotations
@@ -59,28 +59,44 @@ def profile(law: str, end_time_s: float, top: int = 25) -> str:
     return buf.getvalue()
 
 
-def run(end_time_s: float = 2.0) -> dict:
-    """{"<law>": steps/s, ...} and the run lengths: the issue's ``offline_steps_per_s``."""
-    rates, steps = {}, {}
-    for law in LAW_SCENARIO:
-        rate, n, _ = offline_rate(law, end_time_s)
-        rates[law] = rate
-        steps[law] = n
-    return {"offline_steps_per_s": rates, "steps": steps, "end_time_s": end_time_s}
+def run(end_time_s: float = 2.0, repeats: int = 2) -> dict:
+    """{"<law>": steps/s, ...} and the run lengths: the issue's ``offline_steps_per_s``.
+
+    Each law runs ``repeats`` times, interleaved, and the best rate counts: on a shared
+    machine the load only ever slows a run down, so the best is the least disturbed.
+    """
+    rates: dict[str, float] = dict.fromkeys(LAW_SCENARIO, 0.0)
+    steps: dict[str, int] = {}
+    for _ in range(repeats):
+        for law in LAW_SCENARIO:
+            rate, n, _ = offline_rate(law, end_time_s)
+            rates[law] = max(rates[law], rate)
+            steps[law] = n
+    return {
+        "offline_steps_per_s": rates,
+        "steps": steps,
+        "end_time_s": end_time_s,
+        "repeats": repeats,
+        "includes": "process-internal start-up: model load, controller set-up, bag open/close",
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--end-time", type=float, default=2.0, help="simulated seconds per law")
+    ap.add_argument("--repeats", type=int, default=2, help="runs per law, the best counts")
     ap.add_argument("--profile", choices=sorted(LAW_SCENARIO), help="print a profile of one law")
     args = ap.parse_args(argv)
     if not args.end_time > 0.0:
         print("bench_offline: --end-time must be > 0", file=sys.stderr)
         return 2
+    if args.repeats < 1:
+        print("bench_offline: --repeats must be >= 1", file=sys.stderr)
+        return 2
     if args.profile:
         print(profile(args.profile, args.end_time))
         return 0
-    r = run(args.end_time)
+    r = run(args.end_time, args.repeats)
     for law, rate in r["offline_steps_per_s"].items():
         print(f"{law}: {rate:8.0f} steps/s ({r['steps'][law]} steps)")
     return 0
