@@ -95,3 +95,20 @@ def test_scenario_hil_sections_override_the_seed(tmp_path: Path) -> None:
     assert sections[TARGET_NODE]["mode"] == "realtime"
     assert sections[TARGET_NODE]["port"] == 40001 == sections[BRIDGE_NODE]["target_port"]
     assert sections[BRIDGE_NODE]["port"] == 40002 == sections[TARGET_NODE]["bridge_port"]
+
+
+def test_jem_sim_refuses_a_bad_hil_section_in_one_line(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    doc = yaml.safe_load((REPO / "params" / "scenarios" / "sim2.yaml").read_text())
+    doc["jem_hil_target"] = {"ros__parameters": {"mode": "fast"}}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    jem_sim = str(Path(sys.executable).parent / "jem_sim")
+    args = [jem_sim, "run", str(path), "--out", str(tmp_path / "o"), "--plant", "hil"]
+    r = subprocess.run(args, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "jem_sim: jem_hil_target: parameter 'mode': 'fast' is not one of realtime, stepped"
+    ]

@@ -117,6 +117,10 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         config = build_config(resolve_values(scenario.controller))
         setup = plant_setup(scenario.plant, end_override)
+        if args.plant == "hil":
+            from jem_controller.runner.hil import check_hil_sections
+
+            check_hil_sections(scenario)
     except (ScenarioError, ParamError) as exc:
         print(f"jem_sim: {exc}", file=sys.stderr)
         return EXIT_USAGE

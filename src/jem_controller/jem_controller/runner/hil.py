@@ -72,6 +72,32 @@ def hil_sections(scenario: Scenario) -> dict[str, dict[str, Any]]:
     return {TARGET_NODE: _plain(target), BRIDGE_NODE: _plain(bridge)}
 
 
+def check_hil_sections(scenario: Scenario) -> None:
+    """Validate the target's and the bridge's parameters as the nodes will (before any start).
+
+    Raises:
+        ParamError: an unknown or invalid parameter, named with its node.
+    """
+    from jem_controller.runner.plant_setup import section_values
+    from jem_dynamics_sim.hil_config import (
+        BRIDGE_SPECS,
+        TARGET_SPECS,
+        build_bridge_config,
+        build_target_config,
+    )
+    from jem_msgs_py.params import ParamError
+
+    sections = hil_sections(scenario)
+    for node, specs, build in (
+        (TARGET_NODE, TARGET_SPECS, build_target_config),
+        (BRIDGE_NODE, BRIDGE_SPECS, build_bridge_config),
+    ):
+        try:
+            build(section_values(specs, sections[node], node))
+        except ParamError as exc:
+            raise ParamError(f"{node}: {exc}") from None
+
+
 def write_hil_params(scenario: Scenario, folder: Path) -> dict[str, Path]:
     """One params file per HIL node in ``folder`` (node -> path)."""
     folder.mkdir(parents=True, exist_ok=True)
