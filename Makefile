@@ -21,8 +21,10 @@ $(STAMP): requirements.txt requirements-dev.txt constraints.txt $(PKG_META)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
 	touch $(STAMP)
 
+# The main job: the paper's Sim 4 (automatic switching on det A) through the ROS graph.
 run: install
 	$(BIN)/jem_sim run params/scenarios/sim4_auto.yaml --out bags/sim4_auto
+	$(BIN)/jem_plot bags/sim4_auto -o bags/sim4_auto/sim4_auto.png --title "sim4_auto: vsc with mcc on det A, 3 m"
 
 test: install
 	$(BIN)/ruff check .

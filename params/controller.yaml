@@ -21,10 +21,10 @@ jem_controller:
       mode: none                  # none | manual (t_in, t_out) | auto (measure + hysteresis)
       t_in: 8.0                   # [s] manual
       t_out: 15.0                 # [s] manual
-      measure: jm_sigma_ratio     # auto: normalised singularity measure (docs/controller.md)
-      enter_below: 0.03           # [-] auto: enter mcc below
-      exit_above: 0.04            # [-] auto: leave mcc above
-      min_dwell_s: 0.5            # [s] auto: minimum time between switches
+      measure: vs_sigma_ratio     # auto: normalised det A measure (docs/controller.md)
+      enter_below: 3.0e-5         # [-] auto: enter mcc below
+      exit_above: 1.0e-4          # [-] auto: leave mcc above
+      min_dwell_s: 1.0            # [s] auto: minimum time between switches
     divergence:
       tau_limit: 100.0            # [N m] smallest URDF effort limit
       ee_pos_error_limit_m: 0.05  # [m]

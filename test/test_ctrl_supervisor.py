@@ -86,7 +86,9 @@ def test_none_never_switches():
 
 
 def test_switch_event_says_why():
-    spec = SwitchingSpec(mode="auto", enter_below=0.02, exit_above=0.04, min_dwell_s=0.0)
+    spec = SwitchingSpec(
+        mode="auto", measure="jm_sigma_ratio", enter_below=0.02, exit_above=0.04, min_dwell_s=0.0
+    )
     sup, _, _ = run(spec, lambda t: 0.01, 0.01)
     assert str(sup.events[0]).startswith("t=0.000 s: vsc -> mcc (jm_sigma_ratio 0.01 < 0.02)")
 

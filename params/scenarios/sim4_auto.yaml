@@ -1,6 +1,6 @@
-# Sim 4 with automatic switching: the supervisor enters mcc when the default
-# normalised singularity measure falls below its threshold and leaves it above the
-# second (hysteresis, minimum dwell); thresholds and measure: the controller defaults.
+# Sim 4 with automatic switching on det A: the supervisor enters mcc when the
+# normalised det A measure falls below one threshold and leaves it above a second
+# (hysteresis, minimum dwell), instead of the paper's manual t_in = 8 s, t_out = 15 s.
 # Expected: as Sim 4, completes the 3.0 m path.
 #
 # One params file for every node of the run (as ros2 launch passes it to each):
@@ -26,5 +26,13 @@ jem_controller:
       G_m: [10.0, 10.0]           # [1/s]
     switching:
       mode: auto
+      # Switch on det A, normalised: the conditioning of H_Mm N_J (sigma_min/sigma_max, rows
+      # scaled), which is zero exactly where det [J_m; H_Mm] is and carries no units
+      # (docs/controller.md, docs/singularity-study.md). Thresholds from the study: the
+      # measure stays above 1e-4 on Sim 2 and dips below 3e-5 near 10.5 s and 15 s of Sim 3.
+      measure: vs_sigma_ratio
+      enter_below: 3.0e-5         # [-] enter mcc below
+      exit_above: 1.0e-4          # [-] leave mcc above
+      min_dwell_s: 1.0            # [s] at least this long in each law
 jem_recorder:
   ros__parameters: {}

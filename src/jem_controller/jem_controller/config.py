@@ -137,12 +137,13 @@ class SwitchingSpec:
     mode: str = "none"
     t_in: float = 8.0
     t_out: float = 15.0
-    # Default chosen by experiment (docs/controller.md, "Which measure ends vsc"): in this
-    # model vsc fails only where J_m loses rank; det A-based measures do not predict it.
-    measure: str = "jm_sigma_ratio"
-    enter_below: float = 0.03
-    exit_above: float = 0.04
-    min_dwell_s: float = 0.5
+    # Default chosen by experiment (docs/controller.md, "Which measure to switch on"): the
+    # normalised det A of vibration suppression, zero exactly where det [J_m; H_Mm] is. vsc's
+    # own blow-ups in this model are kinematic (jm_sigma_ratio), where mcc fails as well.
+    measure: str = "vs_sigma_ratio"
+    enter_below: float = 3.0e-5
+    exit_above: float = 1.0e-4
+    min_dwell_s: float = 1.0
 
     def __post_init__(self) -> None:
         _choice("switching.mode", self.mode, SWITCHING_MODES)
