@@ -10,7 +10,7 @@ import pytest
 from bag_fixtures import write_run_bag
 from helpers import run_cli
 
-from jem_msgs_py.plot import PANELS, panel_data, plot_runs
+from jem_msgs_py.plot import MODE_KEY, PANELS, Series, mcc_intervals, panel_data, plot_runs
 
 STEPS = 400
 
@@ -23,7 +23,7 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_panel_data_matches_the_recorded_signals(bags) -> None:
     data = panel_data(bags[0])
-    assert set(data) == {p.key for p in PANELS}
+    assert set(data) == {p.key for p in PANELS} | {MODE_KEY}
     t = np.arange(STEPS) * 1e-3
     for key, series in data.items():
         np.testing.assert_allclose(series.t, t, atol=1e-12, err_msg=key)
@@ -66,3 +66,10 @@ def test_cli_unreadable_bag_is_one_line(tmp_path: Path) -> None:
     assert done.returncode == 1
     assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
     assert "no .mcap file" in done.stderr
+
+
+def test_mcc_intervals_follow_the_status_mode() -> None:
+    t = np.arange(8) * 0.5
+    mode = Series(t, np.array([1, 1, 2, 2, 1, 2, 2, 2], dtype=float))
+    assert mcc_intervals(mode) == [(1.0, 2.0), (2.5, 3.5)]
+    assert mcc_intervals(Series(t, np.ones(8))) == []

@@ -48,18 +48,38 @@ class Panel:
     key: str
     title: str
     ylabel: str
+    log: bool = False  # logarithmic y axis (a measure spanning decades)
 
 
 PANELS: tuple[Panel, ...] = (
     Panel("deflection_j2", "deflection, joint 2", "[deg]"),
     Panel("deflection_j3", "deflection, joint 3", "[deg]"),
     Panel("det_a", "det A", "[mixed units]"),
-    Panel("measure", "switching measure", "[-]"),
+    Panel("measure", "switching measure", "[-]", log=True),
     Panel("ee_z", "end-effector z", "[m]"),
     Panel("pos_error", "pos. error", "[m]"),
     Panel("ori_error", "ori. error", "[rad]"),
     Panel("momentum_z", "mom. z", "[kg m/s]"),
 )
+
+
+MODE_KEY = "mode"  # status[MODE] series, drawn as shading where mcc is active
+
+
+def mcc_intervals(mode: Series) -> list[tuple[float, float]]:
+    """Time intervals [s] in which the status reports mcc (Mode.MCC)."""
+    active = mode.y == float(status.Mode.MCC)
+    intervals: list[tuple[float, float]] = []
+    start = None
+    for t, on in zip(mode.t, active, strict=True):
+        if on and start is None:
+            start = t
+        elif not on and start is not None:
+            intervals.append((start, t))
+            start = None
+    if start is not None:
+        intervals.append((start, float(mode.t[-1])))
+    return intervals
 
 
 def _topics(namespace: str) -> dict[str, str]:
@@ -86,6 +106,7 @@ def panel_data(bag: str | Path, namespace: str = wire.DEFAULT_NAMESPACE) -> dict
     names = _topics(namespace)
     by_topic = {v: k for k, v in names.items()}
     out: dict[str, tuple[list[float], list[float]]] = {p.key: ([], []) for p in PANELS}
+    out[MODE_KEY] = ([], [])
     motor: dict[int, Any] = {}
     output: dict[int, Any] = {}
     with BagReader(bag) as reader:
@@ -101,6 +122,7 @@ def panel_data(bag: str | Path, namespace: str = wire.DEFAULT_NAMESPACE) -> dict
             elif kind == "status":
                 data = list(msg.data)
                 for key, index in (
+                    (MODE_KEY, status.MODE),
                     ("det_a", status.DET_A),
                     ("measure", status.MEASURE),
                     ("pos_error", status.EE_POS_ERROR),
@@ -148,13 +170,18 @@ def plot_runs(
     runs = {label: panel_data(bag) for label, bag in zip(labels, bags, strict=True)}
     fig, axes = plt.subplots(2, 4, figsize=(16, 7), sharex=True)
     styles = ("-", "--")
+    shading = ("tab:orange", "tab:green")
     for ax, letter, panel in zip(axes.flat, "abcdefgh", PANELS, strict=True):
         drawn = False
-        for (label, data), style in zip(runs.items(), styles, strict=False):
+        for (label, data), style, color in zip(runs.items(), styles, shading, strict=False):
+            for i, (a, b) in enumerate(mcc_intervals(data[MODE_KEY])):
+                ax.axvspan(a, b, color=color, alpha=0.12, label=f"{label}: mcc" if i == 0 else None)
             series = data[panel.key]
             if series.t.size:
                 ax.plot(series.t, series.y, style, linewidth=1.0, label=label)
                 drawn = True
+        if panel.log and drawn:
+            ax.set_yscale("log")
         if not drawn:
             ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
         ax.set_title(f"({letter}) {panel.title}", fontsize=10)
