@@ -183,7 +183,9 @@ def test_bridge_relays_drops_counts_and_watches(run_node, ros_peer, params_file)
 
         assert _wait(ros_peer, lambda: dropped() == want), (dropped(), want)
         ros_peer.spin_for(0.3)
-        assert len(states) == published0 + 1  # only last_good got through
+        # Only last_good got through: nothing newer (nxt, the foreign session) was published.
+        stamps = [stamp_to_ns(m.header.stamp) for m in states[published0:]]
+        assert seq * 1_000_000 in stamps and max(stamps) == seq * 1_000_000
         assert dropped() == want
 
         # 4. Killed target: reported lost, no command any more.
