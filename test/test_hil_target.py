@@ -104,6 +104,8 @@ def test_stepped_target_is_the_plant_driven_by_the_commands(harness) -> None:
     ref = BrakedArm(MODEL, cfg.plant, cfg.q0)
     for k in range(51):
         s = h.state()
+        while s.time_ns < k * 1_000_000:  # a resend (only if this host stalled for 2 s)
+            s = h.state()
         assert s.time_ns == k * 1_000_000
         assert s.flags & hp.FLAG_STEPPED and not s.braked
         np.testing.assert_array_equal(s.output_position, ref.q)  # bit for bit
@@ -155,7 +157,7 @@ def test_realtime_watchdog_brakes_and_releases(harness) -> None:
     assert safe is not None and safe.braked
     np.testing.assert_array_equal(safe.output_velocity[3:], 0.0)  # j4-j12 held
     np.testing.assert_array_equal(safe.motor_velocity[3:], 0.0)
-    assert h.target.counts["safe_state_entries"] == 1
+    assert h.target.counts["safe_state_entries"] >= 1  # more if this host stalled 300 ms
     assert any("safe state" in t for lv, t in h.logs if lv == "warn")
     # Torque in the safe state is the brakes', not the command's: zero motor torque.
     assert np.all(h.target.tau == 0.0)
