@@ -24,13 +24,7 @@ from jem_controller.laws import (
     VibrationSuppressionControl,
     ee_reference_acceleration,
 )
-from jem_controller.measures import (
-    Measures,
-    compute_measure,
-    compute_measures,
-    det_a,
-    jm_sigma_ratio,
-)
+from jem_controller.measures import Measures, compute_measures, det_a, status_measures
 from jem_controller.path import StraightLinePath, orientation_error
 from jem_controller.quantities import Quantities, QuantityEvaluator
 from jem_controller.supervisor import Supervisor, SwitchEvent
@@ -119,15 +113,9 @@ class Controller:
         if q_motor is not None:
             _state("q_motor", q_motor)
         Q = self.evaluator.evaluate(q, v)
-        # Only what this step uses: det A and sigma ratio of J_m (status), the supervisor's
-        # measure (usually one of the two). The other diagnostics: ``last_measures``.
-        det = det_a(Q)
-        jm_ratio = jm_sigma_ratio(Q.J_m)
-        name = self.config.switching.measure
-        if name == "jm_sigma_ratio":
-            measure = jm_ratio
-        else:
-            measure = compute_measure(Q, name, self.det_a_start, det=det)
+        # Only what this step uses: det A and sigma ratio of J_m (status) and the configured
+        # measure (status, supervisor). The other diagnostics: ``last_measures``.
+        det, jm_ratio, measure = status_measures(Q, self.config.switching.measure, self.det_a_start)
         ref = self.path(t)
 
         if self.config.law == "mcc":

@@ -23,8 +23,9 @@ depends on the choice of units. The normalised measures remove that:
 
 Cost: :func:`compute_measures` takes five SVDs and a determinant (~200 us); the controller
 needs per step only the supervisor's measure and the two the status array carries (det A and
-the J_m conditioning), so it calls :func:`compute_measure` (one determinant and one
-values-only SVD, ~35 us for the default measure) and forms the full set only on demand.
+the J_m conditioning), so it calls :func:`status_measures` (one determinant and one SVD
+of J_m for ``jm_sigma_ratio`` or ``vs_sigma_ratio``, ~40 us) and forms the full set only
+on demand.
 """
 
 from __future__ import annotations
@@ -84,6 +85,40 @@ def jm_sigma_ratio(J_m: np.ndarray, l_ref: float = 1.0) -> float:
     return sigma_ratio(J_m)
 
 
+def _kernel_basis_svd(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Singular values s_J of J_m and the rows of V^T spanning ker J_m (full SVD)."""
+    _, s_J, Vt = np.linalg.svd(J)
+    rank = int(np.sum(s_J > s_J[0] * 1e-12)) if s_J[0] > 0 else 0
+    return s_J, Vt[rank:]
+
+
+def _vs_ratio(H: np.ndarray, V2t: np.ndarray) -> float:
+    """vs_sigma_ratio from the kernel basis: H_Mm N_J has the singular values of H_Mm V2."""
+    HV2 = H @ V2t.T  # 3 x (9 - rank)
+    return sigma_ratio(row_normalised(HV2)) if HV2.shape[1] >= 3 else 0.0
+
+
+def status_measures(
+    Q: Quantities, name: str, det_a_start: float | None = None
+) -> tuple[float, float, float]:
+    """(det A, jm_sigma_ratio, the measure ``name``): what one controller step uses.
+
+    Shares the work between the three: ``vs_sigma_ratio`` takes the full SVD of J_m, whose
+    singular values also give ``jm_sigma_ratio`` (as in :func:`compute_measures`); otherwise
+    ``jm_sigma_ratio`` takes a values-only SVD. Same values as :func:`compute_measures`
+    (to round-off of the values-only SVD).
+    """
+    det = det_a(Q)
+    if name == "vs_sigma_ratio":
+        s_J, V2t = _kernel_basis_svd(Q.J_m)
+        jm = float(s_J[-1] / s_J[0]) if s_J[0] > 0 else 0.0
+        return det, jm, _vs_ratio(Q.H_Mm, V2t)
+    jm = jm_sigma_ratio(Q.J_m)
+    if name == "jm_sigma_ratio":
+        return det, jm, jm
+    return det, jm, compute_measure(Q, name, det_a_start, det=det)
+
+
 def compute_measure(
     Q: Quantities,
     name: str,
@@ -93,12 +128,14 @@ def compute_measure(
 ) -> float:
     """One measure of :class:`Measures` by field name, without computing the others.
 
-    ``det`` is det A when the caller has it already. The det A-based measures and
-    ``jm_sigma_ratio`` are formed directly; the other names fall back to
-    :func:`compute_measures` (same values).
+    ``det`` is det A when the caller has it already. The det A-based measures,
+    ``jm_sigma_ratio`` and ``vs_sigma_ratio`` are formed directly; the other names fall
+    back to :func:`compute_measures` (same values).
     """
     if name == "jm_sigma_ratio":
         return jm_sigma_ratio(Q.J_m, l_ref)
+    if name == "vs_sigma_ratio":
+        return _vs_ratio(Q.H_Mm, _kernel_basis_svd(Q.J_m)[1])
     if name in ("det_a", "det_a_relative", "det_a_rownorm"):
         d = det_a(Q) if det is None else det
         if name == "det_a":
@@ -125,9 +162,7 @@ def compute_measures(
     # One full SVD of J_m gives its conditioning and an orthonormal basis V2 of ker J_m
     # (N_J = V2 V2^T), so H_Mm N_J has the singular values of the 3x3 H_Mm V2 and the same
     # row norms.
-    _, s_J, Vt = np.linalg.svd(J)
-    rank = int(np.sum(s_J > s_J[0] * 1e-12)) if s_J[0] > 0 else 0
-    HV2 = H @ Vt[rank:].T  # 3 x (9 - rank)
+    s_J, V2t = _kernel_basis_svd(J)
     if l_ref == 1.0:
         jm_ratio = float(s_J[-1] / s_J[0]) if s_J[0] > 0 else 0.0
     else:
@@ -143,7 +178,7 @@ def compute_measures(
         det_a_rownorm=det_a_rownorm,
         det_a_relative=relative,
         a_sigma_ratio=sigma_ratio(A / np.where(row_norms > 0, row_norms, 1.0)[:, None]),
-        vs_sigma_ratio=sigma_ratio(row_normalised(HV2)) if HV2.shape[1] >= 3 else 0.0,
+        vs_sigma_ratio=_vs_ratio(H, V2t),
         hmm_sigma_ratio=sigma_ratio(row_normalised(H)),
         jm_sigma_ratio=jm_ratio,
         ax_sigma_ratio=sigma_ratio(row_normalised(np.vstack([J, Q.H_bm[1:3]]))),
