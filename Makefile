@@ -9,7 +9,7 @@ PKGS := src/jem_msgs_py src/jem_dynamics_sim src/jem_controller
 PKG_META := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 PYTEST_ARGS ?=
 
-.PHONY: install run test lint format bench lock clean
+.PHONY: install run test lint format bench results lock clean
 
 install: $(STAMP)
 
@@ -41,6 +41,11 @@ format: install
 
 bench: install
 	$(BIN)/python bench/run_all.py
+
+# All five scenarios (offline, bitwise equal to the ROS graph), the figures of
+# docs/results.md and its table.
+results: install
+	$(BIN)/python docs/scripts/reproduce.py
 
 # Re-resolve the newest versions and rewrite the pins (a deliberate act).
 lock:
