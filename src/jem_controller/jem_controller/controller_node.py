@@ -55,6 +55,7 @@ from jem_controller.controller_params import SPECS, build_config
 from jem_msgs_py import qos, status, topics
 from jem_msgs_py.convert import (
     ConversionError,
+    fill_joint_state,
     joint_state_arrays,
     make_joint_state,
     make_pose_stamped,
@@ -111,6 +112,61 @@ def output_messages(stamp_ns: int, out: Any) -> list[tuple[str, Any]]:
         values[status.DIVERGED] = 1.0
     msgs.append((topics.STATUS, make_status(values)))
     return msgs
+
+
+def _set_stamp(header: Any, stamp_ns: int) -> None:
+    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+
+
+class OutputMessages:
+    """:func:`output_messages` without building five messages per step.
+
+    Holds one message per output topic, made once by the same constructors, and refills
+    the fields that change (stamp, values) at each call; the messages equal, field for
+    field, the ones :func:`output_messages` builds. The returned messages are reused by the next
+    call: publish or serialise them before it (rclpy serialises inside ``publish``).
+    """
+
+    def __init__(self) -> None:
+        zero3, quat = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
+        self._effort = make_joint_state(0, topics.ACTIVE_JOINT_NAMES, effort=np.zeros(9))
+        self._pose = make_pose_stamped(0, topics.BASE_FRAME, zero3, quat)
+        self._pose_desired = make_pose_stamped(0, topics.BASE_FRAME, zero3, quat)
+        self._momentum = make_vector3_stamped(0, topics.BASE_FRAME, zero3)
+        self._status = make_status(np.zeros(status.SIZE))
+        self._empty = np.zeros(0)
+
+    @staticmethod
+    def _fill_pose(msg: PoseStamped, stamp_ns: int, p: np.ndarray, q: np.ndarray) -> None:
+        _set_stamp(msg.header, stamp_ns)
+        pos, o = msg.pose.position, msg.pose.orientation
+        pos.x, pos.y, pos.z = float(p[0]), float(p[1]), float(p[2])
+        o.x, o.y, o.z, o.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+
+    def __call__(self, stamp_ns: int, out: Any) -> list[tuple[str, Any]]:
+        """Messages answering the state stamped ``stamp_ns``, as :func:`output_messages`."""
+        msgs: list[tuple[str, Any]] = []
+        if out.diverged is None:
+            fill_joint_state(self._effort, stamp_ns, self._empty, self._empty, out.tau)
+            msgs.append((topics.EFFORT_COMMAND, self._effort))
+        self._fill_pose(self._pose, stamp_ns, out.ee_position, out.ee_quaternion_xyzw)
+        self._fill_pose(
+            self._pose_desired, stamp_ns, out.ee_position_desired, out.ee_quaternion_desired_xyzw
+        )
+        m = self._momentum
+        _set_stamp(m.header, stamp_ns)
+        m.vector.x, m.vector.y, m.vector.z = (float(x) for x in out.momentum)
+        values = np.array(out.status, dtype=np.float64)
+        if out.diverged is not None:
+            values[status.DIVERGED] = 1.0
+        self._status.data = values.tolist()
+        msgs += [
+            (topics.EE_POSE, self._pose),
+            (topics.EE_POSE_DESIRED, self._pose_desired),
+            (topics.MOMENTUM, self._momentum),
+            (topics.STATUS, self._status),
+        ]
+        return msgs
 
 
 def diagnostic(stamp_ns: int, level: int, message: str, values: dict[str, str]) -> DiagnosticArray:
@@ -177,6 +233,7 @@ class ControllerNode:
             self._hold_timer = n.create_timer(0.01, self._drain)
 
         self.controller: Any = None
+        self._outputs = OutputMessages()  # refilled per answer, published at once
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         self.mode: status.Mode | None = None
@@ -288,7 +345,7 @@ class ControllerNode:
         self.last_ns = stamp
         t = step_time_s(stamp, self.first_ns)  # type: ignore[arg-type]
         out = self.controller.step(t, q, v, q_motor)
-        for topic, msg in output_messages(stamp, out):
+        for topic, msg in self._outputs(stamp, out):
             self.pub[topic].publish(msg)
         self.answered += 1
         if out.mode != self.mode:

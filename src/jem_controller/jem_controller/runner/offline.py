@@ -7,7 +7,7 @@ The loop is the lockstep protocol with the wire cut out: for k = 0, 1, ...
    node publishes them;
 3. ``Controller.step(t_k, q, v, q_motor)`` with the arrays those messages carry
    (float64 survives CDR exactly), record the controller's messages
-   (:func:`jem_controller.controller_node.output_messages`, the node's own code);
+   (:class:`jem_controller.controller_node.OutputMessages`, the node's own code);
 4. stop at a divergence (the controller node would exit 3) or after the end
    time; otherwise ``plant.step(tau)`` and go on.
 
@@ -28,9 +28,9 @@ from std_msgs.msg import String
 
 from jem_controller.config import ControllerConfig
 from jem_controller.controller_node import (
+    OutputMessages,
     diagnostic,
     mode_name,
-    output_messages,
     step_time_s,
 )
 from jem_controller.runner.plant_setup import PlantSetup
@@ -85,6 +85,7 @@ def run_offline(
     clock_msg = Clock()
     motor_msg = make_joint_state(0, topics.JOINT_NAMES)
     joint_msg = make_joint_state(0, topics.JOINT_NAMES)
+    outputs = OutputMessages()
     try:
         for k in range(setup.n_states):
             stamp_ns = k * setup.dt_ns
@@ -116,7 +117,7 @@ def run_offline(
                 t, meas.output_position, meas.output_velocity, meas.motor_position
             )
             effort_msg = None
-            for topic, msg in output_messages(stamp_ns, out):
+            for topic, msg in outputs(stamp_ns, out):
                 record(topics.resolve(topic), msg, stamp_ns)
                 if topic == topics.EFFORT_COMMAND:
                     effort_msg = msg
