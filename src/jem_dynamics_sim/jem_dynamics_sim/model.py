@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import pathlib
 from importlib import resources
+from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
@@ -70,6 +71,12 @@ def load_model(urdf_path: str | os.PathLike | None = None) -> pin.Model:
     path = pathlib.Path(urdf_path) if urdf_path is not None else default_urdf_path()
     if not path.is_file():
         raise ModelError(f"model file {path}: no such file")
+    try:
+        # XML checked here first: urdfdom writes a malformed file's parse errors to
+        # stderr itself, which would break the one-line error of a bad model.
+        ElementTree.parse(path)
+    except (ElementTree.ParseError, OSError) as exc:
+        raise ModelError(f"model file {path}: does not parse as XML ({_one_line(exc)})") from None
     try:
         model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # Pinocchio raises ValueError or RuntimeError
