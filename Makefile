@@ -9,7 +9,7 @@ PKGS := src/jem_msgs_py src/jem_dynamics_sim src/jem_controller
 PKG_META := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 PYTEST_ARGS ?=
 
-.PHONY: install run test lint format bench results lock clean
+.PHONY: install run test lint format bench results lock clean soak
 
 install: $(STAMP)
 
@@ -46,6 +46,11 @@ bench: install
 # docs/results.md and its table.
 results: install
 	$(BIN)/python docs/scripts/reproduce.py
+
+# 10 minutes of plant, controller and recorder in realtime: memory growth per node,
+# lost messages, counters (bench/soak.py; not part of `make test`). SOAK_ARGS="--minutes 1".
+soak: install
+	$(BIN)/python bench/soak.py --minutes 10 $(SOAK_ARGS)
 
 # Re-resolve the newest versions and rewrite the pins (a deliberate act).
 lock:

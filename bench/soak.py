@@ -1,0 +1,230 @@
+"""Soak: a long realtime run of plant, controller and recorder; memory, loss, counters.
+
+The three nodes run as separate processes in a private ROS domain, the plant in
+``mode: realtime`` on the wall clock with ``end_time`` = the soak length. Every
+``--sample-s`` seconds the resident memory (VmRSS) of each node is read from
+``/proc``. At the end:
+
+- memory: per node the first sample after the warm-up, the last one, the growth and
+  its least-squares slope [MB/min] (start-up allocations excluded by the warm-up);
+- lost messages: joint and motor states the plant published (its last diagnostics,
+  recorded in the bag) minus those in the bag, and efforts the plant received minus
+  the efforts the controller answered (both counters, from the bag's diagnostics);
+- counters: the plant's last diagnostics (safe-state entries, rejected efforts by
+  reason, late and missing efforts, overruns, jitter) and the controller's last health
+  (answered, rejected, stale);
+- exit codes: every node must still run at the end and stop with 0 on SIGINT.
+
+Exit 0 when no node died, nothing was lost and no node grew by more than
+``--max-growth-mb``; else 1 with the reasons. Figures are printed as JSON (and
+written to ``--json``); nothing is asserted about rates or latency.
+
+The controller runs a slow path with a soft tuning: on a loaded host its answers
+lag the realtime plant, and the shipped gains diverge with tens of ms of loop
+delay (docs/reliability.md); the soak measures the software, not the tuning.
+
+    python bench/soak.py [--minutes 10] [--sample-s 5] [--json soak.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_graph import BIN, PLANT_TOPICS, _bag_figures, _env, _rss_mb
+
+from jem_msgs_py.bag import BagReader
+
+NODES = ("jem_recorder", "jem_controller", "jem_plant")  # start order: subscribers first
+CONTROLLER_PARAMS = {
+    "path": {"length_m": 0.05, "duration_s": 60.0},
+    "gains": {"K_p": [10.0] * 6, "K_d": [5.0] * 6, "G_M": [50.0] * 3, "D_mc": [1.0] * 9},
+    "state_timeout_ms": 500.0,
+}
+
+
+def _controller_health(bag: Path) -> dict[str, str]:
+    """The controller's last health values recorded in the bag (``answered``, ...)."""
+    last: dict[str, str] = {}
+    with BagReader(bag) as reader:
+        for msg in reader.decoded(["/diagnostics"]):
+            for s in msg.message.status:
+                if s.name.startswith("jem_controller"):
+                    values = {kv.key: kv.value for kv in s.values}
+                    if "answered" in values:
+                        last = values
+    return last
+
+
+def _slope_mb_per_min(samples: list[tuple[float, float]]) -> float | None:
+    if len(samples) < 3:
+        return None
+    t = np.array([s[0] for s in samples]) / 60.0  # [min]
+    mb = np.array([s[1] for s in samples])
+    return float(np.polyfit(t, mb, 1)[0])
+
+
+def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
+    domain = random.SystemRandom().randrange(1, 200)
+    env = _env(domain)
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "soak"
+        ctl_params = Path(tmp) / "controller.yaml"
+        ctl_params.write_text(
+            yaml.safe_dump({"jem_controller": {"ros__parameters": CONTROLLER_PARAMS}})
+        )
+        cmds = {
+            "jem_recorder": [str(BIN / "jem_recorder"), "--ros-args", "-p", f"output:={bag}"],
+            "jem_controller": [
+                str(BIN / "jem_controller"),
+                "--ros-args",
+                "--params-file",
+                str(ctl_params),
+            ],
+            "jem_plant": [
+                str(BIN / "jem_plant"),
+                "--ros-args",
+                "-p",
+                "mode:=realtime",
+                "-p",
+                f"end_time:={seconds:g}",
+                "-p",
+                "effort_timeout_ms:=500.0",
+            ],
+        }
+        logs = {name: open(Path(tmp) / f"{name}.log", "w") for name in NODES}  # noqa: SIM115
+        procs: dict[str, subprocess.Popen] = {}
+        rss: dict[str, list[tuple[float, float]]] = {name: [] for name in NODES}
+        died: dict[str, int] = {}
+        try:
+            for name in NODES:
+                procs[name] = subprocess.Popen(
+                    cmds[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT
+                )
+                time.sleep(1.0)  # the recorder and the controller subscribe before the plant
+            t0 = time.monotonic()
+            plant = procs["jem_plant"]
+            while plant.poll() is None and time.monotonic() - t0 < seconds + 60.0:
+                now = time.monotonic() - t0
+                for name, proc in procs.items():
+                    if proc.poll() is not None:
+                        died.setdefault(name, proc.returncode)
+                        continue
+                    mb = _rss_mb(proc.pid)
+                    if mb is not None:
+                        rss[name].append((now, mb))
+                time.sleep(sample_s)
+            for name in ("jem_controller", "jem_recorder"):
+                if procs[name].poll() is not None:
+                    died.setdefault(name, procs[name].returncode)
+            if plant.poll() is None:
+                died["jem_plant"] = -1  # did not stop at its end_time
+            elif plant.returncode != 0:
+                died["jem_plant"] = plant.returncode
+        finally:
+            exit_codes = {}
+            for name in ("jem_plant", "jem_controller", "jem_recorder"):
+                proc = procs.get(name)
+                if proc is None:
+                    continue
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+                    try:
+                        proc.wait(timeout=15.0)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+                        proc.wait()
+                exit_codes[name] = proc.returncode
+            for fh in logs.values():
+                fh.close()
+        tails = {name: (Path(tmp) / f"{name}.log").read_text().splitlines()[-3:] for name in died}
+        figures = _bag_figures(bag) if (bag / "metadata.yaml").exists() else {}
+        health = _controller_health(bag) if figures else {}
+    plant_values = figures.get("plant", {})
+    published = int(plant_values.get("states_published", 0))
+    memory = {}
+    for name, samples in rss.items():
+        after = [(t, mb) for t, mb in samples if t >= warmup_s]
+        memory[name] = {
+            "first_mb": round(after[0][1], 1) if after else None,
+            "last_mb": round(after[-1][1], 1) if after else None,
+            "growth_mb": round(after[-1][1] - after[0][1], 2) if len(after) >= 2 else None,
+            "slope_mb_per_min": _slope_mb_per_min(after),
+        }
+    counts = figures.get("counts", {})
+    lost = {t: published - counts.get(t, 0) for t in PLANT_TOPICS} if plant_values else {}
+    answered = int(health.get("answered", 0))
+    efforts_in_bag = counts.get("/jem/effort_command", 0)
+    return {
+        "seconds": seconds,
+        "memory": memory,
+        "states_published": published,
+        "bag_lost_states": lost,
+        "efforts_answered": answered,
+        "efforts_in_bag": efforts_in_bag,
+        "efforts_received_by_plant": int(plant_values.get("efforts_received", 0)),
+        "plant_counters": plant_values,
+        "controller_health": health,
+        "died": died,
+        "died_log_tails": tails,
+        "exit_codes": exit_codes,
+    }
+
+
+def verdict(fig: dict, max_growth_mb: float) -> list[str]:
+    """Reasons the soak failed (empty: passed)."""
+    problems = [f"{name} died (exit {rc})" for name, rc in fig["died"].items()]
+    problems += [
+        f"{name} exited {rc} on SIGINT" for name, rc in fig["exit_codes"].items() if rc != 0
+    ]
+    if not fig["bag_lost_states"]:
+        problems.append("no plant diagnostics in the bag")
+    problems += [f"bag lost {n} of {t}" for t, n in fig["bag_lost_states"].items() if n != 0]
+    # Every effort the plant received reached the bag too (the recorder lost none); the
+    # plant's counter can only be ahead by what was in flight at its last diagnostics.
+    if fig["efforts_in_bag"] < fig["efforts_received_by_plant"]:
+        problems.append(
+            f"bag holds {fig['efforts_in_bag']} efforts, "
+            f"the plant received {fig['efforts_received_by_plant']}"
+        )
+    for name, m in fig["memory"].items():
+        if m["growth_mb"] is not None and m["growth_mb"] > max_growth_mb:
+            problems.append(f"{name} grew {m['growth_mb']} MB (> {max_growth_mb} MB)")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=10.0, help="soak length [min]")
+    ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period [s]")
+    ap.add_argument("--warmup-s", type=float, default=20.0, help="excluded from growth [s]")
+    ap.add_argument("--max-growth-mb", type=float, default=10.0, help="per node [MB]")
+    ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    args = ap.parse_args(argv)
+    if args.minutes <= 0 or args.sample_s <= 0:
+        print("soak: --minutes and --sample-s must be positive", file=sys.stderr)
+        return 2
+    fig = soak(args.minutes * 60.0, args.sample_s, args.warmup_s)
+    fig["problems"] = verdict(fig, args.max_growth_mb)
+    text = json.dumps(fig, indent=2)
+    print(text)
+    if args.json is not None:
+        args.json.write_text(text + "\n")
+    for problem in fig["problems"]:
+        print(f"soak: {problem}", file=sys.stderr)
+    return 1 if fig["problems"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
