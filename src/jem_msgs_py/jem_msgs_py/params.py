@@ -631,5 +631,12 @@ def node_main(
             return EXIT_USAGE
         except (KeyboardInterrupt, ExternalShutdownException):
             return EXIT_OK
+        except Exception:
+            # SIGINT/SIGTERM shut the context down while rclpy was inside a call on one of
+            # its entities (e.g. taking a message): rclpy raises from that call. The user
+            # asked to stop; anything raised while the context is still up is a real error.
+            if not rclpy.ok():
+                return EXIT_OK
+            raise
         finally:
             rclpy.try_shutdown()
