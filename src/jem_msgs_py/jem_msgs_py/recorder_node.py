@@ -343,7 +343,7 @@ class Recorder:
 
     # -- end ----------------------------------------------------------------------------------
 
-    def drain_all(self, quiet_s: float = 0.3, max_s: float = 5.0) -> None:
+    def drain_all(self, quiet_s: float = 0.15, max_s: float = 5.0) -> None:
         """Take every sample still waiting in the subscriptions (after the last spin).
 
         Stops once nothing new arrived for ``quiet_s`` (reliable resends of the tail
