@@ -16,6 +16,7 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from bag_fixtures import PUBLISHED, publish_run
@@ -214,15 +215,21 @@ def test_replay_reproduces_the_stream(recorded, domain: int, tmp_path: Path) -> 
             len(got[topic]),
             len(expected[topic]),
         )
-    # Timing: publish times follow the log times scaled by 1/rate. Tolerance 100 ms: the
-    # replay sleeps to each message's due time, and on a shared, loaded 2-core host
-    # scheduling delays of tens of ms happen.
+    # Timing: publish times follow the log times scaled by 1/rate. Tolerance: 95 % of the
+    # messages within 50 ms of their due time, all within 0.5 s. The replay sleeps to each
+    # message's due time; on a shared, loaded 2-core host the scheduler delays a few of
+    # them by a few hundred ms (0.22 s seen), while a wrong rate or offset shifts them all.
     js_got, js_exp = got["/jem/joint_states"], expected["/jem/joint_states"]
-    lags = [
-        (t - js_got[0][0]) / 1e9 - (log_ns - js_exp[0][0]) / 1e9 / RATE
-        for (t, _), (log_ns, _) in zip(js_got, js_exp, strict=True)
-    ]
-    assert max(abs(x) for x in lags) < 0.1, max(abs(x) for x in lags)
+    lags = np.abs(
+        [
+            (t - js_got[0][0]) / 1e9 - (log_ns - js_exp[0][0]) / 1e9 / RATE
+            for (t, _), (log_ns, _) in zip(js_got, js_exp, strict=True)
+        ]
+    )
+    assert np.percentile(lags, 95) < 0.05 and lags.max() < 0.5, (
+        np.percentile(lags, 95),
+        lags.max(),
+    )
     span = (js_got[-1][0] - js_got[0][0]) / 1e9
     assert span == pytest.approx((STEPS - 1) * 1e-3 / RATE, abs=0.1)
 
