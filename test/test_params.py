@@ -284,3 +284,21 @@ def test_bare_node_section_reaches_a_remapped_namespace(run_node, params_file) -
     assert "[elsewhere.jem_plant]" in node.stderr()
     rc, _ = node.stop(signal.SIGINT, timeout=1.0)
     assert rc == 0
+
+
+@pytest.mark.ros
+def test_node_main_error_after_a_signal_shutdown_is_a_clean_stop(ros_domain: int) -> None:
+    """rclpy raises from a call that a signal's shutdown interrupted: exit 0. The same
+    error while the context is still up is a real failure and propagates."""
+    import rclpy
+
+    def interrupted(_options, _argv) -> int:
+        rclpy.shutdown()  # what rclpy's SIGINT handler does
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    def broken(_options, _argv) -> int:
+        raise RuntimeError("a real bug")
+
+    assert node_main("jem_test", [], "test", interrupted, argv=["jem_test"]) == 0
+    with pytest.raises(RuntimeError, match="a real bug"):
+        node_main("jem_test", [], "test", broken, argv=["jem_test"])
