@@ -40,6 +40,8 @@ jem_plant:
     effort_timeout_ms: 50.0
     # lockstep: matched subscribers of joint_states required before the first state
     lockstep_min_subscribers: 1
+    # lockstep: matched /clock subscribers required before the first state (1 with a recorder)
+    lockstep_min_clock_subscribers: 0
     # lockstep: wall time [s] to wait for the effort answering a state before exit 1
     lockstep_timeout_s: 10.0
     # period of the /diagnostics status (wall clock) [s]

@@ -261,3 +261,21 @@ def test_build_config_limits_end_step_and_bad_dt() -> None:
     values.update(dt=1.0000005e-3)  # 1 000 000.5 ns
     with pytest.raises(ParamError, match="whole number of nanoseconds"):
         build_config(values, model)
+
+
+def test_lockstep_waits_for_the_clock_subscribers_it_is_told_of(run_node, params_file, ros_peer):
+    """A recorder's /clock reader may show up after its joint_states reader: with
+    lockstep_min_clock_subscribers the plant holds state 0 until it is matched."""
+    ctl = FakeController(ros_peer)  # one /clock reader
+    ctl.answering = True
+    plant = _start(
+        run_node, params_file, mode="lockstep", lockstep_min_clock_subscribers=2, end_time=0.05
+    )
+    assert plant.wait_for_output("lockstep: waiting", timeout=20), plant.stderr()
+    ros_peer.spin_for(1.0)
+    assert ctl.states == [] and ctl.clock == [], "state 0 went out before /clock was matched"
+    late_clock = ros_peer.subscribe(Clock, "/clock", qos.CLOCK_QOS)  # the second reader
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 51, 20), plant.stderr()
+    assert plant.wait(timeout=20) == 0, plant.stderr()
+    ros_peer.spin_for(0.5)
+    assert stamp_to_ns(late_clock[0].clock) == 0  # the late reader got state 0's clock too

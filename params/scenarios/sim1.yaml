@@ -11,6 +11,7 @@ jem_plant:
     dt: 0.001                     # [s] sampling time of section 5.1
     end_time: 40.0                # [s] total time of the simulation
     lockstep_min_subscribers: 2   # the controller and the recorder, so nothing is lost
+    lockstep_min_clock_subscribers: 1  # the recorder's /clock reader, matched before state 0
     # The paper's simulations have no actuator saturation: the bound is far above the
     # controller's divergence limit (5000 N m), so a divergence, not the plant, ends a run.
     torque_limit: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0]

@@ -50,7 +50,14 @@ def generate_launch_description():
         executable="jem_plant",
         name="jem_plant",
         namespace="jem",
-        parameters=[scenario, {"mode": "lockstep", "lockstep_min_subscribers": 2}],
+        parameters=[
+            scenario,
+            {
+                "mode": "lockstep",
+                "lockstep_min_subscribers": 2,
+                "lockstep_min_clock_subscribers": 1,
+            },
+        ],
         output="screen",
     )
     # The run is over when the plant stops (end time) or the controller stops (divergence).

@@ -145,6 +145,13 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         range=(0, 100),
     ),
     ParamSpec(
+        "lockstep_min_clock_subscribers",
+        "integer",
+        0,
+        "lockstep: matched subscribers of /clock required before the first state (a recorder: 1)",
+        range=(0, 100),
+    ),
+    ParamSpec(
         "lockstep_timeout_s",
         "double",
         10.0,
@@ -191,6 +198,7 @@ class PlantConfig:
     qos_depth: int
     effort_timeout_ns: int
     lockstep_min_subscribers: int
+    lockstep_min_clock_subscribers: int
     lockstep_timeout_s: float
     diagnostics_period_s: float
     log_throttle_s: float
@@ -254,6 +262,7 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         qos_depth=int(values["qos_depth"]),
         effort_timeout_ns=round(float(values["effort_timeout_ms"]) * 1e6),
         lockstep_min_subscribers=int(values["lockstep_min_subscribers"]),
+        lockstep_min_clock_subscribers=int(values["lockstep_min_clock_subscribers"]),
         lockstep_timeout_s=float(values["lockstep_timeout_s"]),
         diagnostics_period_s=float(values["diagnostics_period_s"]),
         log_throttle_s=float(values["log_throttle_s"]),

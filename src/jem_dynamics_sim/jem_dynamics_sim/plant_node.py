@@ -312,12 +312,16 @@ class PlantNode(Node):
     def _wait_for_peers(self, executor: Any) -> None:
         """Until the effort publisher and enough state subscribers are matched (DDS level)."""
         need = self.cfg.lockstep_min_subscribers
+        # A recorder's /clock reader may be discovered after its joint_states reader; the
+        # graph check below cannot wait for a reader it does not know of yet.
+        need_clock = self.cfg.lockstep_min_clock_subscribers
         announced = False
         hinted = False
         t0 = time.monotonic()
         while not (
             self._effort_sub.get_publisher_count() >= 1
             and self._joint_pub.get_subscription_count() >= need
+            and (self._clock_pub is None or self._clock_pub.get_subscription_count() >= need_clock)
             and self._all_known_readers_matched()
         ):
             if not announced:

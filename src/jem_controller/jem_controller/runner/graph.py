@@ -46,7 +46,11 @@ from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
 EXIT_DIVERGED = 3
 
 # Parameters the runner sets on the command line (they belong to the run).
-PLANT_OVERRIDES = {"mode": "lockstep", "lockstep_min_subscribers": 2}
+PLANT_OVERRIDES = {
+    "mode": "lockstep",
+    "lockstep_min_subscribers": 2,  # the controller and the recorder
+    "lockstep_min_clock_subscribers": 1,  # the recorder
+}
 # The recorder must match the controller's outputs before the first state is answered.
 CONTROLLER_OVERRIDES = {"wait_for_subscribers": 1}
 PLANT_END_TIME = "end_time"
