@@ -64,7 +64,7 @@ from jem_msgs_py.convert import (
     ns_to_stamp,
     stamp_to_ns,
 )
-from jem_msgs_py.params import ParamError, declare_parameters, node_main
+from jem_msgs_py.params import declare_parameters, node_main
 
 EXIT_DIVERGED = 3
 DESCRIPTION = (
@@ -195,15 +195,12 @@ class ControllerNode:
     def __init__(self) -> None:
         from rclpy.node import Node
 
-        from jem_dynamics_sim.model import ModelError, load_model
+        from jem_dynamics_sim.plant_config import load_model_parameter
 
         self.node = Node(topics.CONTROLLER_NODE, namespace=topics.DEFAULT_NAMESPACE)
         self.values = declare_parameters(self.node, SPECS)
         self.config = build_config(self.values)
-        try:
-            self.model = load_model(self.values["urdf_path"] or None)
-        except ModelError as exc:  # a bad model is bad configuration: exit 2, one line
-            raise ParamError(f"parameter 'urdf_path': {exc}") from None
+        self.model = load_model_parameter(self.values["urdf_path"])
         self.log = self.node.get_logger()
         n = self.node
         out_qos = qos.CONTROLLER_OUTPUT_QOS

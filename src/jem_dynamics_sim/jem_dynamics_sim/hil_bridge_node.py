@@ -71,7 +71,7 @@ from jem_msgs_py.params import EXIT_OK, ParamError, declare_parameters, node_mai
 
 from . import hil_protocol as hp
 from .hil_config import BRIDGE_SPECS, BridgeConfig, build_bridge_config
-from .model import ModelError, load_model
+from .plant_config import load_model_parameter
 
 DESCRIPTION = (
     "Hardware-in-the-loop bridge: jem_plant's topics (joint_states, motor_states, "
@@ -106,10 +106,7 @@ class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__(topics.HIL_BRIDGE_NODE, namespace=topics.DEFAULT_NAMESPACE)
         values = declare_parameters(self, BRIDGE_SPECS)
-        try:
-            model = load_model(values["urdf_path"] or None)
-        except ModelError as exc:
-            raise ParamError(f"parameter 'urdf_path': {exc}") from None
+        model = load_model_parameter(values["urdf_path"])
         self.cfg: BridgeConfig = build_bridge_config(values, model)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:

@@ -58,7 +58,7 @@ from jem_msgs_py.params import EXIT_OK, ParamError, declare_parameters, node_mai
 from . import hil_protocol as hp
 from .brakes import BrakedArm
 from .hil_config import TARGET_SPECS, TargetConfig, build_target_config
-from .model import ModelError, load_model
+from .plant_config import load_model_parameter
 from .sensors import Sensors
 
 NAME = "jem_hil_target"
@@ -328,10 +328,7 @@ def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     node = Node(NAME)
     try:
         values = declare_parameters(node, TARGET_SPECS)
-        try:
-            model = load_model(values["urdf_path"] or None)
-        except ModelError as exc:
-            raise ParamError(f"parameter 'urdf_path': {exc}") from None
+        model = load_model_parameter(values["urdf_path"])
         cfg = build_target_config(values, model)
         logger = node.get_logger()
 

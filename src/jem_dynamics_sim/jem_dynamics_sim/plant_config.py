@@ -205,6 +205,20 @@ class PlantConfig:
     executor: str
 
 
+def load_model_parameter(urdf_path: str, node: str | None = None) -> Any:
+    """The model a node's ``urdf_path`` parameter names (empty: the packaged URDF).
+
+    Raises:
+        ParamError: the file is unusable; a bad model is bad configuration (exit 2,
+            one line naming the parameter, and ``node`` when given).
+    """
+    try:
+        return load_model(urdf_path or None)
+    except ModelError as exc:
+        where = f" of {node}" if node else ""
+        raise ParamError(f"parameter 'urdf_path'{where}: {exc}") from None
+
+
 def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantConfig:
     """:class:`PlantConfig` from validated parameter values (``name -> value``).
 
@@ -215,12 +229,8 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         ParamError: the model file is unusable, or a value is inconsistent
             (e.g. ``dt`` that is not a whole number of nanoseconds).
     """
-    urdf = values["urdf_path"] or None
     if model is None:
-        try:
-            model = load_model(urdf)
-        except ModelError as exc:
-            raise ParamError(f"parameter 'urdf_path': {exc}") from None
+        model = load_model_parameter(values["urdf_path"])
     dt = float(values["dt"])
     dt_ns = round(dt * 1e9)
     if abs(dt_ns - dt * 1e9) > 1e-3:
@@ -255,7 +265,7 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         plant=plant,
         sensors=sensors,
         q0=np.deg2rad(np.array(values["q0_deg"], dtype=float)),
-        urdf_path=urdf,
+        urdf_path=values["urdf_path"] or None,
         end_time=end_time,
         end_step=end_step,
         dt_ns=dt_ns,

@@ -76,15 +76,13 @@ from jem_msgs_py.convert import (
 from jem_msgs_py.params import (
     EXIT_FAILURE,
     EXIT_OK,
-    ParamError,
     declare_parameters,
     node_main,
 )
 
 from .brakes import BrakedArm
 from .cycle_stats import LatenessHistogram
-from .model import ModelError, load_model
-from .plant_config import PLANT_SPECS, PlantConfig, build_config
+from .plant_config import PLANT_SPECS, PlantConfig, build_config, load_model_parameter
 from .sensors import Sensors
 
 DESCRIPTION = (
@@ -121,10 +119,7 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__(topics.PLANT_NODE, namespace=topics.DEFAULT_NAMESPACE)
         values = declare_parameters(self, PLANT_SPECS)
-        try:
-            model = load_model(values["urdf_path"] or None)
-        except ModelError as exc:
-            raise ParamError(f"parameter 'urdf_path': {exc}") from None
+        model = load_model_parameter(values["urdf_path"])
         self.cfg: PlantConfig = build_config(values, model)
         self.arm = BrakedArm(model, self.cfg.plant, self.cfg.q0)
         self.sensors = Sensors(self.cfg.sensors)

@@ -104,8 +104,7 @@ def plant_setup(section: Mapping[str, Any], end_time_override: float | None = No
     Raises:
         ParamError: an unknown or invalid plant parameter, or a run without an end.
     """
-    from jem_dynamics_sim.model import ModelError, load_model
-    from jem_dynamics_sim.plant_config import PLANT_SPECS, build_config
+    from jem_dynamics_sim.plant_config import PLANT_SPECS, build_config, load_model_parameter
 
     values = section_values(PLANT_SPECS, section, PLANT_NODE)
     if end_time_override is not None:
@@ -114,8 +113,5 @@ def plant_setup(section: Mapping[str, Any], end_time_override: float | None = No
         )
     if values["end_time"] <= 0.0:
         raise ParamError("parameter 'end_time' of jem_plant: a scenario needs an end time > 0")
-    try:
-        model = load_model(values["urdf_path"] or None)
-    except ModelError as exc:
-        raise ParamError(f"parameter 'urdf_path' of jem_plant: {exc}") from None
+    model = load_model_parameter(values["urdf_path"], PLANT_NODE)
     return PlantSetup(config=build_config(values, model), model=model)
