@@ -35,6 +35,7 @@ from jem_msgs_py.diagnostics import ERROR, level_of, status_values
 pytestmark = pytest.mark.ros
 
 PLANT_STATUS = "jem_plant: plant"
+IN_FLIGHT_NS = 100_000_000  # states a killed plant may have sent to one reader only
 CONTROLLER = "jem_controller"
 
 
@@ -43,20 +44,34 @@ def _t(name: str) -> str:
 
 
 class Watcher:
-    """The test's view of the graph: diagnostics, states, efforts, controller poses."""
+    """The test's view of the graph: diagnostics, and on request the 1 kHz streams.
 
-    def __init__(self, peer) -> None:
+    A Python peer that takes every 1 kHz topic falls behind on a loaded host, so
+    each test subscribes only what it asserts on.
+    """
+
+    def __init__(self, peer, *, streams: bool = False, outputs: bool = False) -> None:
         self.peer = peer
         self.diagnostics = peer.subscribe(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
-        self.states = peer.subscribe(JointState, _t(topics.JOINT_STATES), qos.STATE_QOS)
-        self.efforts = peer.subscribe(JointState, _t(topics.EFFORT_COMMAND), qos.COMMAND_QOS)
+        if streams:
+            self.subscribe_streams()
+        if outputs:
+            self.subscribe_outputs()
+
+    def subscribe_streams(self) -> None:
+        self.states = self.peer.subscribe(JointState, _t(topics.JOINT_STATES), qos.STATE_QOS)
+        self.efforts = self.peer.subscribe(JointState, _t(topics.EFFORT_COMMAND), qos.COMMAND_QOS)
+
+    def subscribe_outputs(self) -> None:
+        """The controller's outputs: a controller started with ``wait_for_subscribers``
+        counting this peer holds its first state until this peer is matched on each
+        of them (efforts included), so its first answer is seen here."""
         out = qos.CONTROLLER_OUTPUT_QOS
-        self.poses = peer.subscribe(PoseStamped, _t(topics.EE_POSE), out)
-        self.desired = peer.subscribe(PoseStamped, _t(topics.EE_POSE_DESIRED), out)
-        # Every output subscribed: the controller's wait_for_subscribers = 1 then holds
-        # its first state until this peer is matched, so no first answer is missed.
-        self.momentum = peer.subscribe(Vector3Stamped, _t(topics.MOMENTUM), out)
-        self.status = peer.subscribe(Float64MultiArray, _t(topics.STATUS), out)
+        self.efforts = self.peer.subscribe(JointState, _t(topics.EFFORT_COMMAND), qos.COMMAND_QOS)
+        self.poses = self.peer.subscribe(PoseStamped, _t(topics.EE_POSE), out)
+        self.desired = self.peer.subscribe(PoseStamped, _t(topics.EE_POSE_DESIRED), out)
+        self.momentum = self.peer.subscribe(Vector3Stamped, _t(topics.MOMENTUM), out)
+        self.status = self.peer.subscribe(Float64MultiArray, _t(topics.STATUS), out)
 
     def drain(self, *lists: list, quiet_s: float = 0.3, timeout: float = 15.0) -> None:
         """Spin until none of ``lists`` grew for ``quiet_s``: this peer runs behind the
@@ -100,7 +115,7 @@ def _plant(run_node, params_file):
     return run_node("jem_plant", "--ros-args", "--params-file", str(path))
 
 
-def _controller(run_node, params_file):
+def _controller(run_node, params_file, wait_for_subscribers: int = 0):
     # A slow path (2 cm in 20 s) and a soft tuning: on a loaded host the controller's
     # answers lag the realtime plant by tens of ms, and the shipped gains (D_mc 1000
     # N m s/rad on j6) are unstable with >= 20 ms of loop delay (the divergence
@@ -116,7 +131,7 @@ def _controller(run_node, params_file):
         CONTROLLER,
         {
             "state_timeout_ms": 300.0,
-            "wait_for_subscribers": 1,
+            "wait_for_subscribers": wait_for_subscribers,
             "path": {"length_m": 0.02, "duration_s": 20.0},
             "gains": soft,
         },
@@ -157,23 +172,20 @@ def test_killed_controller_brakes_the_plant_and_a_restart_resumes_the_run(
     applied_at_kill = int(status["efforts_applied"])
 
     # Restart: the new controller plans from the first state it sees (the braked pose).
-    watch.drain(watch.status, watch.desired, watch.poses)  # the killed one's last outputs
-    n_desired, n_poses, n_status = len(watch.desired), len(watch.poses), len(watch.status)
-    ctl2 = _controller(run_node, params_file)
+    # Its outputs are subscribed only now, so all this peer gets on them is the new
+    # controller's; it waits for two subscribers on each (the recorder and this peer).
+    watch.subscribe_outputs()
+    ctl2 = _controller(run_node, params_file, wait_for_subscribers=2)
     status = watch.wait_plant(
         lambda s: s["safe_state"] == "false" and int(s["efforts_applied"]) > applied_at_kill + 100,
         timeout=30,
     )
     assert ctl2.alive() and plant.alive(), ctl2.stderr()
     assert "fresh efforts: brakes released" in plant.stderr().split("safe state:")[-1]
-    assert ros_peer.spin_until(lambda: len(watch.status) > n_status, 10)
-    first_status = watch.status[n_status]
-    assert first_status.data[ctl_status.SIM_TIME] == 0.0  # the new run's time starts again
-    assert ros_peer.spin_until(lambda: len(watch.desired) > n_desired, 10)
-    first_desired = watch.desired[n_desired]
-    stamp = stamp_to_ns(first_desired.header.stamp)
-    measured = next(p for p in watch.poses[n_poses:] if stamp_to_ns(p.header.stamp) == stamp)
-    assert watch.poses[n_poses] is measured  # the new controller's first answer
+    assert ros_peer.spin_until(lambda: watch.status and watch.desired and watch.poses, 10)
+    assert watch.status[0].data[ctl_status.SIM_TIME] == 0.0  # the new run's time starts again
+    first_desired, measured = watch.desired[0], watch.poses[0]  # the new controller's first answer
+    assert stamp_to_ns(first_desired.header.stamp) == stamp_to_ns(measured.header.stamp)
     p_des, q_des = pose_arrays(first_desired)
     p_meas, q_meas = pose_arrays(measured)
     np.testing.assert_allclose(p_des, p_meas, rtol=0, atol=1e-9)  # [m] path starts here
@@ -200,7 +212,7 @@ def test_killed_controller_brakes_the_plant_and_a_restart_resumes_the_run(
 
 
 def test_killed_plant_stops_the_controller_commanding(run_node, params_file, ros_peer) -> None:
-    watch = Watcher(ros_peer)
+    watch = Watcher(ros_peer, streams=True)
     plant = _plant(run_node, params_file)
     ctl = _controller(run_node, params_file)
     watch.wait_plant(
@@ -211,14 +223,17 @@ def test_killed_plant_stops_the_controller_commanding(run_node, params_file, ros
         lambda: any("commanding stopped" in m for m in watch.controller_messages(1)), 10
     ), ctl.stderr()
     assert "commanding stopped" in ctl.stderr()
-    # Drain what is still queued in this peer: then nothing more arrives, and no
-    # effort answers a state later than the plant's last one.
+    # Drain what is still queued in this peer: then nothing more arrives.
     watch.drain(watch.states, watch.efforts)
     n_states, n_efforts = len(watch.states), len(watch.efforts)
     ros_peer.spin_for(0.5)
     assert (len(watch.states), len(watch.efforts)) == (n_states, n_efforts)
+    # No effort answers a state the plant did not publish. The states a SIGKILLed
+    # writer had sent to the controller but not yet to this peer never reach it, so
+    # the bound is the last state seen here plus that in-flight window.
     last_state = stamp_to_ns(watch.states[-1].header.stamp)
-    assert all(stamp_to_ns(m.header.stamp) <= last_state for m in watch.efforts)
+    last_effort = max(stamp_to_ns(m.header.stamp) for m in watch.efforts)
+    assert last_effort <= last_state + IN_FLIGHT_NS, (last_effort - last_state) * 1e-9
     assert ctl.alive(), ctl.stderr()  # it waits for a plant, it does not crash
     rc, _ = ctl.stop(signal.SIGINT, timeout=5)
     assert rc == 0, ctl.stderr()
