@@ -77,11 +77,16 @@ class Published:
 
 
 def publish_run(
-    peer: Any, steps: int, wait_subscribers: float = 15.0, at_step: Any = None
+    peer: Any,
+    steps: int,
+    wait_subscribers: float = 15.0,
+    at_step: Any = None,
+    wait_acked: bool = True,
 ) -> Published:
     """Publish ``steps`` steps at ~1 kHz once every topic has a subscriber (the recorder).
 
-    ``at_step(k)``, when given, is called after step k is published.
+    ``at_step(k)``, when given, is called after step k is published. With
+    ``wait_acked`` it returns once the subscribers acknowledged every sample.
     """
     pubs = {t: peer.publisher(cls, t, profile) for t, (cls, profile) in PUBLISHED.items()}
     sent = Published({t: [] for t in PUBLISHED})
@@ -109,7 +114,17 @@ def publish_run(
         delay = t0 + (k + 1) * 1e-3 - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-    peer.spin_for(0.5)  # reliable resends of the tail
+    # Every sample acknowledged by the reliable readers (the recorder) before the
+    # caller stops them: a loaded host can hold the tail back for longer than any
+    # fixed wait, and Fast DDS resends it only on the next heartbeat.
+    from rclpy.duration import Duration
+
+    if not wait_acked:  # e.g. the subscriber was killed
+        peer.spin_for(0.5)
+        return sent
+    for topic, pub in pubs.items():
+        if not pub.wait_for_all_acked(Duration(seconds=30)):
+            raise AssertionError(f"{topic}: the subscribers did not acknowledge every sample")
     return sent
 
 

@@ -50,7 +50,7 @@ def test_sigkill_leaves_a_readable_bag_that_reindex_restores(tmp_path: Path) -> 
 
     try:
         assert rec.wait_for_output("recording to", timeout=15), rec.stderr()
-        sent = publish_run(peer, 2000, at_step=kill_mid_run)
+        sent = publish_run(peer, 2000, at_step=kill_mid_run, wait_acked=False)
         assert rec.proc.wait(timeout=5) == -signal.SIGKILL
     finally:
         rec.kill()
