@@ -350,8 +350,11 @@ def test_ctrl_c_stops_every_node_and_still_summarises(tmp_path: Path, ros_domain
             stderr=err,
         )
     try:
-        deadline = time.monotonic() + 60
-        while "sim " not in err_path.read_text().split("->", 1)[-1]:  # progress is shown
+        # Interrupt once the run is under way: progress past its first 10 % (the first
+        # figure, sim 0, shows as soon as the plant published state 0, possibly before
+        # the controller answered it).
+        deadline = time.monotonic() + 180
+        while err_path.read_text().split("->", 1)[-1].count("  sim ") < 2:
             assert proc.poll() is None and time.monotonic() < deadline, err_path.read_text()
             time.sleep(0.1)
         assert len(_processes_mentioning(str(scenario))) == 4  # jem_sim and its three nodes
