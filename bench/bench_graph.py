@@ -105,9 +105,7 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
-def realtime(
-    domain: int, seconds: float, warmup_s: float = 5.0, plant_executor: str = "single_threaded"
-) -> dict:
+def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
     """Jitter, late efforts, bag loss and RSS growth of a realtime run of Sim 2."""
     env = _env(domain)
     with tempfile.TemporaryDirectory() as tmp:
@@ -123,8 +121,6 @@ def realtime(
                 "mode:=realtime",
                 "-p",
                 f"end_time:={seconds:g}",
-                "-p",
-                f"executor:={plant_executor}",
             ],
         }
         procs: dict[str, subprocess.Popen] = {}
@@ -172,7 +168,6 @@ def realtime(
         growth[name] = after[-1] - after[0] if len(after) >= 2 else None
     return {
         "realtime_seconds": seconds,
-        "realtime_plant_executor": plant_executor,
         "realtime_jitter_p99_us": float(p["cycle_late_p99_us"]),
         "realtime_jitter_max_us": float(p["cycle_late_max_us"]),
         "late_effort_fraction": int(p["late"]) / steps,
@@ -188,18 +183,15 @@ def realtime(
     }
 
 
-def run(realtime_s: float = 20.0, plant_executor: str = "single_threaded") -> dict:
+def run(realtime_s: float = 20.0) -> dict:
     domain = random.SystemRandom().randrange(1, 200)
-    return {**lockstep(domain), **realtime(domain, realtime_s, plant_executor=plant_executor)}
+    return {**lockstep(domain), **realtime(domain, realtime_s)}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--realtime-s", type=float, default=20.0, help="realtime run length [s]")
     ap.add_argument("--rss-minutes", type=float, default=None, help="realtime run of N minutes")
-    ap.add_argument(
-        "--plant-executor", choices=("single_threaded", "events"), default="single_threaded"
-    )
     ap.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
     args = ap.parse_args(argv)
     seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
@@ -209,9 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.realtime_only:
             domain = random.SystemRandom().randrange(1, 200)
-            figures = realtime(domain, seconds, plant_executor=args.plant_executor)
+            figures = realtime(domain, seconds)
         else:
-            figures = run(seconds, args.plant_executor)
+            figures = run(seconds)
     except RuntimeError as exc:
         print(f"bench_graph: {exc}", file=sys.stderr)
         return 1

@@ -4,8 +4,8 @@ Run: ``python bench/bench_plant_node.py`` (prints the figures), or import and
 call ``run()`` (returns them as a dict). Starts ``jem_plant`` as a process in a
 private ROS domain and answers its states from an in-process fake controller
 that sends zero torque, so the figure is the plant node plus one minimal peer
-(the real controller's own step time comes on top). Lockstep is measured for
-both executors; realtime reports the diagnostics counters of a short run
+(the real controller's own step time comes on top). Lockstep gives the states
+per second; realtime reports the diagnostics counters of a short run
 (``late``, ``missing`` and ``overruns`` show whether the host keeps 1 kHz).
 """
 
@@ -79,12 +79,11 @@ def _session(domain: int, params: list[str], seconds: float) -> dict:
 
 
 def run(seconds: float = 5.0) -> dict:
-    """Figures of lockstep (both executors) and realtime (single-threaded executor)."""
+    """Figures of lockstep and realtime."""
     domain = random.SystemRandom().randrange(1, 200)
     out = {}
-    for executor in ("single_threaded", "events"):
-        s = _session(domain, ["mode:=lockstep", f"executor:={executor}"], seconds)
-        out[f"lockstep_{executor}_steps_per_s"] = s["states_per_s"]
+    s = _session(domain, ["mode:=lockstep"], seconds)
+    out["lockstep_steps_per_s"] = s["states_per_s"]
     s = _session(domain, ["mode:=realtime", "effort_timeout_ms:=1000.0"], seconds)
     out["realtime_states_per_s"] = s["states_per_s"]
     for key in ("steps", "late", "missing", "overruns", "safe_state_entries"):

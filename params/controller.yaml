@@ -33,4 +33,3 @@ jem_controller:
     use_motor_states: true        # pair each joint state with the motor state of its stamp
     state_timeout_ms: 500.0       # [ms] wall time without a state -> stop commanding (WARN)
     wait_for_subscribers: 0       # hold the first state until each output has N subscribers
-    executor: events              # events | single_threaded

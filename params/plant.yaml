@@ -48,6 +48,3 @@ jem_plant:
     diagnostics_period_s: 1.0
     # minimum interval between two logs of the same kind of rejected effort [s]
     log_throttle_s: 1.0
-    # rclpy executor: single_threaded, or events (rclpy.experimental.EventsExecutor, with QoS-
-    # event callbacks off, see docs/interfaces.md)
-    executor: "single_threaded"

@@ -65,7 +65,7 @@ def test_nested_and_dotted_names_are_the_same_parameter() -> None:
         ({"law": "vsc", "switching": {"mode": "auto"}}, "switching.mode"),
         ({"gains": {"K_p": [1.0, 2.0]}}, "gains.K_p"),
         ({"path": {"length_m": -1.0}}, "path.length_m"),
-        ({"executor": "multi"}, "executor"),
+        ({"executor": "events"}, "executor"),  # the EventsExecutor is not offered
         ({"no_such_thing": 1}, "no_such_thing"),
     ],
 )
@@ -174,11 +174,8 @@ def _start(run_node, params_file, **params) -> object:
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("executor", ["events", "single_threaded"])
-def test_answers_each_state_exactly_as_the_library(
-    run_node, ros_peer, params_file, executor: str
-) -> None:
-    node = _start(run_node, params_file, executor=executor)
+def test_answers_each_state_exactly_as_the_library(run_node, ros_peer, params_file) -> None:
+    node = _start(run_node, params_file)
     plant = FakePlant(ros_peer)
     assert plant.connected(), node.stderr()
     states = _states(30)

@@ -141,12 +141,9 @@ def test_lockstep_timeout_exits_1(run_node, params_file, ros_peer):
     assert "no effort answered the state at t = 0.000 s" in plant.stderr()
 
 
-@pytest.mark.parametrize("executor", ["single_threaded", "events"])
-def test_realtime_safe_state_engages_and_releases(run_node, params_file, ros_peer, executor):
+def test_realtime_safe_state_engages_and_releases(run_node, params_file, ros_peer):
     ctl = FakeController(ros_peer, tau=np.full(9, 1.0))  # moves the mini arm when released
-    plant = _start(
-        run_node, params_file, mode="realtime", effort_timeout_ms=200.0, executor=executor
-    )
+    plant = _start(run_node, params_file, mode="realtime", effort_timeout_ms=200.0)
     # Starts braked (no command yet), then fresh efforts release the brakes.
     assert ros_peer.spin_until(lambda: len(ctl.states) >= 10, 20), plant.stderr()
     ctl.answering = True
@@ -184,8 +181,7 @@ def test_realtime_safe_state_engages_and_releases(run_node, params_file, ros_pee
     assert rc == 0, plant.stderr()
 
 
-@pytest.mark.parametrize("executor", ["single_threaded", "events"])
-def test_flood_of_junk_efforts_does_not_stall_the_plant(run_node, params_file, ros_peer, executor):
+def test_flood_of_junk_efforts_does_not_stall_the_plant(run_node, params_file, ros_peer):
     """A flood of junk on effort_command (plus a best-effort depth-1 publisher, whose
     QoS does not match: the event side of rmw_fastrtps#890): the plant keeps
     stepping, counts the junk and still stops on SIGINT within a second."""
@@ -201,7 +197,6 @@ def test_flood_of_junk_efforts_does_not_stall_the_plant(run_node, params_file, r
         run_node,
         params_file,
         mode="realtime",
-        executor=executor,
         effort_timeout_ms=200.0,
     )
     assert ros_peer.spin_until(lambda: len(ctl.states) >= 10, 20), plant.stderr()

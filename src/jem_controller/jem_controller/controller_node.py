@@ -405,22 +405,13 @@ class ControllerNode:
             pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
-def make_executor(kind: str, context: Any = None) -> Any:
-    """``events`` -> rclpy EventsExecutor (fastest); ``single_threaded`` -> the fallback."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-
-    return SingleThreadedExecutor(context=context)
-
-
 def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
 
     node = ControllerNode()
-    executor = make_executor(node.values["executor"])
+    # Not the experimental EventsExecutor: it crashes at shutdown (docs/running.md).
+    executor = SingleThreadedExecutor()
     executor.add_node(node.node)
     try:
         while rclpy.ok() and node.exit_code is None:

@@ -26,8 +26,6 @@ from jem_controller.config import (
 )
 from jem_msgs_py.params import ParamError, ParamSpec, validate_value
 
-EXECUTORS = ("events", "single_threaded")
-
 _D = ControllerConfig()
 
 
@@ -222,13 +220,6 @@ SPECS: tuple[ParamSpec, ...] = (
         "before answering the first state, wait until every 1 kHz output has this many "
         "matched subscribers (effort_command one more: the plant); 0: answer at once",
         range=(0, 100),
-    ),
-    ParamSpec(
-        "executor",
-        "string",
-        "events",
-        "rclpy executor: events (EventsExecutor, fastest) or single_threaded (fallback)",
-        choices=EXECUTORS,
     ),
 )
 

@@ -24,7 +24,6 @@ from .model import Q0_DEG, ModelError, load_model
 from .sensors import SensorParams
 
 MODES = ("lockstep", "realtime")
-EXECUTORS = ("single_threaded", "events")
 
 PLANT_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -172,14 +171,6 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         "minimum interval between two logs of the same kind of rejected effort [s]",
         range=(0.0, 3600.0),
     ),
-    ParamSpec(
-        "executor",
-        "string",
-        "single_threaded",
-        "rclpy executor: single_threaded, or events (rclpy.experimental.EventsExecutor, "
-        "with QoS-event callbacks off, see docs/interfaces.md)",
-        choices=EXECUTORS,
-    ),
 )
 
 
@@ -202,7 +193,6 @@ class PlantConfig:
     lockstep_timeout_s: float
     diagnostics_period_s: float
     log_throttle_s: float
-    executor: str
 
 
 def load_model_parameter(urdf_path: str, node: str | None = None) -> Any:
@@ -276,7 +266,6 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         lockstep_timeout_s=float(values["lockstep_timeout_s"]),
         diagnostics_period_s=float(values["diagnostics_period_s"]),
         log_throttle_s=float(values["log_throttle_s"]),
-        executor=str(values["executor"]),
     )
 
 

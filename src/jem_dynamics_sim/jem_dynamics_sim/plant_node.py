@@ -41,9 +41,8 @@ realtime
 The effort reported for j4..j12 with state k is the torque held over the step
 that ended at t_k (zero at k = 0), or the brake torque while braked.
 
-``executor``: ``single_threaded`` (default) or ``events``
-(``rclpy.experimental.EventsExecutor``); with the latter the node creates no
-QoS-event handlers (ros2/rmw_fastrtps#890, see ``docs/interfaces.md``).
+The node spins rclpy's ``SingleThreadedExecutor``; the experimental
+EventsExecutor is not offered (it crashes at shutdown, see ``docs/running.md``).
 """
 
 from __future__ import annotations
@@ -59,7 +58,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -143,16 +141,9 @@ class PlantNode(Node):
         self._motor_msg = make_joint_state(0, topics.JOINT_NAMES)
 
         depth = self.cfg.qos_depth
-        # With the EventsExecutor, no QoS-event handlers at all: taking a QoS
-        # event under load can deadlock rmw_fastrtps (ros2/rmw_fastrtps#890). The
-        # one event rclpy would report (incompatible QoS) is detected from the
-        # graph instead, see _wait_for_peers.
-        events = self.cfg.executor == "events"
-        pub_events = PublisherEventCallbacks(use_default_callbacks=not events)
-        sub_events = SubscriptionEventCallbacks(use_default_callbacks=not events)
 
         def publisher(msg_type: Any, topic: str, profile: Any) -> Any:
-            return self.create_publisher(msg_type, topic, profile, event_callbacks=pub_events)
+            return self.create_publisher(msg_type, topic, profile)
 
         self._joint_pub = publisher(JointState, topics.JOINT_STATES, qos.stream_qos(depth=depth))
         self._motor_pub = publisher(JointState, topics.MOTOR_STATES, qos.stream_qos(depth=depth))
@@ -167,13 +158,12 @@ class PlantNode(Node):
             topics.EFFORT_COMMAND,
             self._on_effort,
             qos.stream_qos(depth=depth),
-            event_callbacks=sub_events,
         )
         self.create_timer(self.cfg.diagnostics_period_s, self.publish_diagnostics)
         end = f"{self.cfg.end_time:g} s" if self.cfg.end_step else "none"
         self.get_logger().info(
             f"mode {self.cfg.mode}, dt {self.cfg.plant.dt:g} s x {self.cfg.plant.substeps} RK4, "
-            f"end time {end}, executor {self.cfg.executor}"
+            f"end time {end}"
         )
 
     # -- efforts -------------------------------------------------------------
@@ -441,13 +431,8 @@ class PlantNode(Node):
             self.get_logger().info("fresh efforts: brakes released, torque control resumed")
 
 
-def _make_executor(kind: str, node: Node) -> Any:
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        executor = EventsExecutor(context=node.context)
-    else:
-        executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+def _make_executor(node: Node) -> Any:
+    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     return executor
 
@@ -455,7 +440,7 @@ def _make_executor(kind: str, node: Node) -> Any:
 def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     """Body of ``jem_plant`` under :func:`jem_msgs_py.params.node_main`."""
     node = PlantNode()
-    executor = _make_executor(node.cfg.executor, node)
+    executor = _make_executor(node)
     try:
         if node.cfg.mode == "lockstep":
             return node.run_lockstep(executor)
