@@ -33,3 +33,4 @@ jem_controller:
     use_motor_states: true        # pair each joint state with the motor state of its stamp
     state_timeout_ms: 500.0       # [ms] wall time without a state -> stop commanding (WARN)
     wait_for_subscribers: 0       # hold the first state until each output has N subscribers
+    answer_states: latest         # latest: skip superseded states (realtime) | every (replay)

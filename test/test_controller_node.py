@@ -105,6 +105,16 @@ def test_bad_params_file_exits_2_with_one_line(params_file, params: dict, named:
 # -- the node against a fake plant ---------------------------------------------------------
 
 
+def _health(diagnostics: list) -> dict[str, str] | None:
+    """The controller's last health values (``answered``, ``rejected``, ``skipped``)."""
+    for arr in reversed(diagnostics):
+        for s in arr.status:
+            values = {kv.key: kv.value for kv in s.values}
+            if s.name == NODE and "answered" in values:
+                return values
+    return None
+
+
 class FakePlant:
     """Publishes states like jem_plant and collects the controller's outputs."""
 
@@ -169,7 +179,9 @@ def _states(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def _start(run_node, params_file, **params) -> object:
     # wait_for_subscribers: nothing is published before this peer is matched (no flakes).
-    path = params_file(NODE, {"state_timeout_ms": 300.0, "wait_for_subscribers": 1, **params})
+    # answer_states every: these tests check the verdict on each state they send.
+    base = {"state_timeout_ms": 300.0, "wait_for_subscribers": 1, "answer_states": "every"}
+    path = params_file(NODE, {**base, **params})
     return run_node("jem_controller", "--ros-args", "--params-file", str(path))
 
 
@@ -293,6 +305,41 @@ def test_divergence_publishes_last_status_and_exits_3(run_node, ros_peer, params
     errors = plant.diag_messages(2)
     assert errors and "beyond" in errors[0], plant.diagnostics  # the detector's reason
     assert "divergence at t = 0.001 s" in node.stderr()
+
+
+@pytest.mark.ros
+def test_latest_answers_only_the_newest_state_of_a_backlog(run_node, ros_peer, params_file) -> None:
+    """``answer_states: latest`` (the default): a backlog is not worked off, the newest
+    complete state is answered and the older ones are skipped and counted. The backlog
+    is made by holding the node (wait_for_subscribers: the second effort subscriber
+    comes only after every state was delivered)."""
+    from rclpy.duration import Duration
+
+    node = _start(run_node, params_file, answer_states="latest")
+    plant = FakePlant(ros_peer, recorder=False)
+    assert plant.connected(), node.stderr()
+    states = _states(30)
+    for k, (q, v) in enumerate(states):
+        plant.send(k, q, v)
+    for pub in (plant.joint, plant.motor):  # in the node's reader history
+        assert pub.wait_for_all_acked(Duration(seconds=20))
+    ros_peer.spin_for(1.0)  # and taken by its executor (it spins while holding)
+    assert not plant.efforts
+    plant.add_recorder()  # releases the hold
+    assert ros_peer.spin_until(lambda: len(plant.efforts) >= 1, 20), node.stderr()
+    ros_peer.spin_for(0.5)
+    assert plant.effort_stamps() == [29 * DT_NS]
+    # The path starts at the first answered state, so the answer is the library's first step
+    # from state 29.
+    q, v = states[29]
+    ctrl = Controller(load_model(), build_config(resolve_values({})), q)
+    expected = ctrl.step(0.0, q, v)
+    assert np.array_equal(np.array(plant.efforts[0].effort), expected.tau)
+    assert ros_peer.spin_until(lambda: _health(plant.diagnostics) is not None, 10)
+    health = _health(plant.diagnostics)
+    assert (health["answered"], health["skipped"], health["rejected"]) == ("1", "29", "0")
+    rc, _ = node.stop()
+    assert rc == 0, node.stderr()
 
 
 @pytest.mark.ros

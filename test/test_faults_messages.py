@@ -79,7 +79,11 @@ def _controller_health(diagnostics: list[DiagnosticArray]) -> dict[str, str] | N
 def test_controller_rejects_junk_states_and_bursts_and_answers_only_valid_ones(
     run_node, ros_peer, params_file
 ) -> None:
-    path = params_file(CONTROLLER, {"state_timeout_ms": 5000.0, "wait_for_subscribers": 1})
+    # Every state answered in order (not only the newest): each one's verdict is checked.
+    path = params_file(
+        CONTROLLER,
+        {"state_timeout_ms": 5000.0, "wait_for_subscribers": 1, "answer_states": "every"},
+    )
     node = run_node("jem_controller", "--ros-args", "--params-file", str(path))
     joint = ros_peer.publisher(JointState, _t(topics.JOINT_STATES), qos.STATE_QOS)
     motor = ros_peer.publisher(JointState, _t(topics.MOTOR_STATES), qos.STATE_QOS)

@@ -4,7 +4,11 @@ Inputs: ``/jem/joint_states`` (output-side encoders) and ``/jem/motor_states``
 (motor-side resolvers). Each joint state k is paired with the motor state of the
 same stamp (``use_motor_states``), then answered with one call of
 ``Controller.step(t_k, q, v, q_motor)``, t_k = stamp_k - stamp_0 [s] (sim time in
-lockstep), and these messages, all stamped t_k:
+lockstep; stamp_0 is the first answered state), and these messages, all stamped t_k.
+With ``answer_states: latest`` (default) a controller that fell behind answers only
+the newest complete state and counts the older ones as skipped (a realtime plant gets
+no stale answers); ``every`` answers each state in stamp order (open-loop replay).
+In lockstep only one state is ever pending, so both give the same answers.
 
 - ``/jem/effort_command`` (JointState j4..j12, effort only [N m]);
 - ``/jem/controller/ee_pose``, ``ee_pose_desired`` (PoseStamped, frame ``jem_base``);
@@ -217,10 +221,14 @@ class ControllerNode:
         }
         self.mode_pub = n.create_publisher(String, topics.MODE, qos.MODE_QOS)
         self.diag_pub = n.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
-        n.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state, qos.STATE_QOS)
+        self.latest_only = self.values["answer_states"] == "latest"
+        self._joint_sub = n.create_subscription(
+            JointState, topics.JOINT_STATES, self._on_joint_state, qos.STATE_QOS
+        )
         self.use_motor = bool(self.values["use_motor_states"])
+        self._motor_sub = None
         if self.use_motor:
-            n.create_subscription(
+            self._motor_sub = n.create_subscription(
                 JointState, topics.MOTOR_STATES, self._on_motor_state, qos.STATE_QOS
             )
         self.timeout_s = self.values["state_timeout_ms"] * 1e-3
@@ -241,6 +249,7 @@ class ControllerNode:
         self.motors: OrderedDict[int, np.ndarray] = OrderedDict()
         self.rejected = 0
         self.answered = 0
+        self.skipped = 0  # superseded by a newer complete state (answer_states: latest)
         self.last_state_wall: float | None = None
         self.stale = False
         self.exit_code: int | None = None
@@ -257,9 +266,28 @@ class ControllerNode:
         if self.rejected == 1 or self.rejected % 100 == 0:
             self.log.warn(f"rejected {topic} message ({exc.reason}: {exc}); {self.rejected} so far")
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _pending(self, sub: Any, first: JointState) -> list[JointState]:
+        """``first`` and, with ``answer_states: latest``, every message still queued on
+        ``sub``: the executor hands over one message per wake-up, so a controller that
+        fell behind would otherwise answer its backlog, each answer staler than the last."""
+        msgs = [first]
+        if self.latest_only:
+            with sub.handle:
+                while len(msgs) < PENDING_LIMIT:
+                    taken = sub.handle.take_message(sub.msg_type, False)
+                    if taken is None:
+                        break
+                    msgs.append(taken[0])
+        return msgs
+
+    def _on_joint_state(self, first: JointState) -> None:
         if self.exit_code is not None:
             return
+        for msg in self._pending(self._joint_sub, first):
+            self._take_joint_state(msg)
+        self._drain()
+
+    def _take_joint_state(self, msg: JointState) -> None:
         try:
             q, v, _ = joint_state_arrays(msg, topics.JOINT_NAMES, allow_missing_effort=True)
         except ConversionError as exc:
@@ -274,19 +302,19 @@ class ControllerNode:
             self.log.info("joint states resumed; commanding again")
         stamp = stamp_to_ns(msg.header.stamp)
         self.states[stamp] = (q, v)
-        self._drain()
 
-    def _on_motor_state(self, msg: JointState) -> None:
+    def _on_motor_state(self, first: JointState) -> None:
         if self.exit_code is not None:
             return
-        try:
-            qm, _, _ = joint_state_arrays(
-                msg, topics.JOINT_NAMES, allow_missing_velocity=True, allow_missing_effort=True
-            )
-        except ConversionError as exc:
-            self._reject(topics.MOTOR_STATES, exc)
-            return
-        self.motors[stamp_to_ns(msg.header.stamp)] = qm
+        for msg in self._pending(self._motor_sub, first):
+            try:
+                qm, _, _ = joint_state_arrays(
+                    msg, topics.JOINT_NAMES, allow_missing_velocity=True, allow_missing_effort=True
+                )
+            except ConversionError as exc:
+                self._reject(topics.MOTOR_STATES, exc)
+                continue
+            self.motors[stamp_to_ns(msg.header.stamp)] = qm
         self._drain()
 
     def _outputs_matched(self) -> bool:
@@ -305,9 +333,12 @@ class ControllerNode:
         return self.outputs_ready
 
     def _drain(self) -> None:
-        """Answer the states in stamp order once each has its motor state (when used)."""
+        """Answer the states in stamp order once each has its motor state (when used);
+        with ``answer_states: latest`` only the newest complete one, older ones skipped."""
         if self.states and not self._outputs_matched():
             return
+        if self.latest_only:
+            self._skip_superseded()
         while self.states and self.exit_code is None:
             stamp = next(iter(self.states))
             if self.use_motor:
@@ -329,6 +360,18 @@ class ControllerNode:
             self._answer(stamp, q, v, q_motor)
         while len(self.motors) > PENDING_LIMIT:
             self.motors.popitem(last=False)
+
+    def _skip_superseded(self) -> None:
+        """Drop every pending state older than the newest complete one (counted)."""
+        complete = [s for s in self.states if not self.use_motor or s in self.motors]
+        if not complete:
+            return
+        newest = max(complete)
+        for stamp in [s for s in self.states if s < newest]:
+            del self.states[stamp]
+            self.skipped += 1
+        for stamp in [s for s in self.motors if s < newest]:
+            del self.motors[stamp]
 
     # -- control --------------------------------------------------------------------------
 
@@ -388,6 +431,7 @@ class ControllerNode:
         return {
             "answered": str(self.answered),
             "rejected": str(self.rejected),
+            "skipped": str(self.skipped),
             "mode": "" if self.mode is None else mode_name(self.mode),
             "stale": str(self.stale).lower(),
         }

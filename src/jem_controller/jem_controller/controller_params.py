@@ -26,6 +26,7 @@ from jem_controller.config import (
 )
 from jem_msgs_py.params import ParamError, ParamSpec, validate_value
 
+ANSWER_POLICIES = ("latest", "every")
 _D = ControllerConfig()
 
 
@@ -212,6 +213,15 @@ SPECS: tuple[ParamSpec, ...] = (
         500.0,
         "wall time without a joint state after which commanding stops (WARN on /diagnostics) [ms]",
         range=(1.0, 1e6),
+    ),
+    ParamSpec(
+        "answer_states",
+        "string",
+        "latest",
+        "latest: answer the newest complete state and skip older unanswered ones (counted; "
+        "a realtime plant never gets a stale answer); every: answer each state in stamp "
+        "order (open-loop replay of a bag). Lockstep gives the same answers with either",
+        choices=ANSWER_POLICIES,
     ),
     ParamSpec(
         "wait_for_subscribers",
