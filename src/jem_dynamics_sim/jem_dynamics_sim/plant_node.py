@@ -256,10 +256,11 @@ class PlantNode(Node):
         )
 
     def finish(self) -> None:
-        """Last diagnostics, then wait (up to 1 s) until every reliable reader has
-        acknowledged what was published, so the recorder gets the final states."""
+        """Last diagnostics, then wait (up to 5 s) until every reliable reader has
+        acknowledged what was published, so the recorder gets the final states (a
+        recorder on a busy host can be a second or more behind)."""
         self.publish_diagnostics()
-        limit = Duration(seconds=1.0)
+        limit = Duration(seconds=5.0)
         for pub in (self._joint_pub, self._motor_pub, self._clock_pub, self._diag_pub):
             if pub is not None:
                 pub.wait_for_all_acked(limit)
@@ -342,40 +343,36 @@ class PlantNode(Node):
 
     # -- realtime --------------------------------------------------------------
     def run_realtime(self, executor: Any) -> int:
+        """The 1 kHz loop in this thread; efforts are taken from the subscription at the
+        start of each cycle and the diagnostics published from the loop, so no executor
+        runs beside it (a second Python thread would contend for the GIL, and rclpy's
+        executor spends ~100 us per wake-up rebuilding its wait set)."""
+        del executor  # realtime spins nothing
         self.arm.engage()  # brakes on until the first effort
         self._braked_since_ns = -1
-        done = threading.Event()
-        stop = threading.Event()
-        failure: list[BaseException] = []
-
-        def loop() -> None:
-            try:
-                self._realtime_loop(stop)
-            except BaseException as exc:  # reported by the main thread
-                failure.append(exc)
-            finally:
-                done.set()
-
-        thread = threading.Thread(target=loop, name="jem_plant_1khz", daemon=True)
-        thread.start()
-        try:
-            while not done.is_set():
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            stop.set()
-            thread.join(timeout=1.0)
-        if failure:
-            raise failure[0]
+        self._realtime_loop()
         self.finish()
         return EXIT_OK
 
-    def _realtime_loop(self, stop: threading.Event) -> None:
+    def _take_efforts(self) -> None:
+        """Every effort waiting on the subscription, oldest first, through ``_on_effort``."""
+        sub = self._effort_sub
+        with sub.handle:
+            while True:
+                taken = sub.handle.take_message(sub.msg_type, False)
+                if taken is None:
+                    return
+                self._on_effort(taken[0])
+
+    def _realtime_loop(self) -> None:
         period = self.cfg.dt_ns
         timeout = self.cfg.effort_timeout_ns
+        diag_period = int(self.cfg.diagnostics_period_s * 1e9)
         zero = np.zeros(len(topics.ACTIVE_JOINT_NAMES))
         deadline = time.monotonic_ns()
+        next_diag = deadline + diag_period
         clock = self.get_clock()
-        while not stop.is_set() and self.context.ok():
+        while self.context.ok():
             now = time.monotonic_ns()
             if now < deadline:
                 time.sleep((deadline - now) * 1e-9)
@@ -386,6 +383,7 @@ class PlantNode(Node):
                 self._count("overruns")
                 if now - deadline > RESYNC_PERIODS * period:
                     deadline = now  # a stall (e.g. suspended): do not burst to catch up
+            self._take_efforts()
             if self._k > 0:
                 with self._lock:
                     latest, fresh = self._latest, self._fresh
@@ -404,6 +402,9 @@ class PlantNode(Node):
             if self.cfg.end_step and self._k >= self.cfg.end_step:
                 self.get_logger().info(f"end time {self.cfg.end_time:g} s reached")
                 return
+            if now >= next_diag:
+                self.publish_diagnostics()
+                next_diag = now + diag_period
             self._k += 1
             deadline += period
 
