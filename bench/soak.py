@@ -47,9 +47,13 @@ from bench_graph import BIN, PLANT_TOPICS, _bag_figures, _env, _rss_mb
 from jem_msgs_py.bag import BagReader
 
 NODES = ("jem_recorder", "jem_controller", "jem_plant")  # start order: subscribers first
+# Soft task gains and D_mc 1 (the shipped D_mc of 1000 N m s/rad on j6 is the
+# delay-sensitive term) with the paper's G_M: offline, G_M = 50 lets the j3 mode grow
+# by ~2.6x per 10 s until the run diverges at ~135 s; with 5000 the deflections stay
+# at their 1e-6 rad level.
 CONTROLLER_PARAMS = {
     "path": {"length_m": 0.05, "duration_s": 60.0},
-    "gains": {"K_p": [10.0] * 6, "K_d": [5.0] * 6, "G_M": [50.0] * 3, "D_mc": [1.0] * 9},
+    "gains": {"K_p": [10.0] * 6, "K_d": [5.0] * 6, "G_M": [5000.0] * 3, "D_mc": [1.0] * 9},
     "state_timeout_ms": 500.0,
 }
 
