@@ -3,7 +3,11 @@
 Thin ROS adapter around :mod:`jem_msgs_py.bag`: raw subscriptions hand the
 CDR bytes rmw received to a :class:`~jem_msgs_py.bag.sink.RecordingSink`
 (queue + writer thread), so payloads are stored as received, never
-re-encoded, and the executor thread never waits for compression or disk.
+re-encoded, and the taking thread never waits for compression or disk.
+No executor: the main thread polls every subscription (``take_message`` until
+empty), then sleeps ``POLL_S`` when nothing came. rclpy's executor rebuilt its
+wait set on each wake-up and spent ~65 % of the recorder's CPU doing so at
+4 000 messages/s, and the recorder fell behind a realtime run.
 
 Which topics: ``topics``, names or patterns (default ``/jem/**``,
 ``/diagnostics``, ``/clock``), minus those matching ``exclude_regex``.
@@ -48,7 +52,8 @@ DEFAULT_STAMP_TOPICS = ("/clock", "/jem/**")  # stamped with sim time in lockste
 # The controller publishes status (unstamped) and ee_pose (stamped) once per answered state.
 DEFAULT_STAMP_PAIRS = (f"{wire.resolve(wire.STATUS)}={wire.resolve(wire.EE_POSE)}",)
 STREAM_DEPTH = wire_qos.STREAM_DEPTH  # [messages] subscription history: 1 s at 1 kHz
-DRAIN_LIMIT = 256  # [messages] taken per wake-up before other topics get their turn
+DRAIN_LIMIT = 256  # [messages] taken per topic and pass before other topics get their turn
+POLL_S = 0.002  # [s] sleep after a pass that took nothing
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -229,7 +234,7 @@ class Recorder:
                 if self.selector.wants(name):
                     self._subscribe(name, msg_type, profile)
         self.discover()
-        self.timer = node.create_timer(params["discovery_period_s"], self.discover)
+        self.discovery_period_s = float(params["discovery_period_s"])
         self.log.info(
             f"recording to {writer.mcap_path} ({len(self._subs)} topics subscribed so far)"
         )
@@ -290,41 +295,32 @@ class Recorder:
         )
         self._types[name] = schemas.normalize_type(msg_type)
         self._sub_qos[name] = profile
+        # Never spun (poll() takes the samples): the callback only satisfies the API.
         self._subs[name] = self.node.create_subscription(
-            cls, name, self._callback(name), profile, raw=True
+            cls, name, _never_called, profile, raw=True
         )
+        self._received.setdefault(name, 0)
 
-    def _callback(self, name: str) -> Any:
-        """Raw callback that also drains what else is waiting on the same subscription.
-
-        One executor wake-up per message costs rclpy ~100 us (wait-set rebuild); at
-        several 1 kHz topics on a shared host that falls behind the publishers, and a
-        KEEP_LAST writer then overwrites unacknowledged samples. Taking every pending
-        sample in one wake-up (``take_message`` in a loop, as the executor itself does
-        once) keeps up with margin.
-        """
+    def poll(self) -> int:
+        """Take what is waiting on every subscription (up to ``DRAIN_LIMIT`` per topic);
+        return how many samples were taken."""
+        total = 0
         sink = self.sink
-        received = self._received
-        received[name] = received.get(name, 0)
-        subs = self._subs
-
-        def on_message(data: bytes, info: dict[str, Any]) -> None:
-            if name not in self._declared:
-                self._declare(name)
-            sink.put(name, data, *_times(info))
-            n = 1
-            sub = subs.get(name)
-            if sub is not None:
-                with sub.handle:
-                    while n < DRAIN_LIMIT:
-                        taken = sub.handle.take_message(sub.msg_type, True)
-                        if taken is None:
-                            break
-                        sink.put(name, taken[0], *_times(taken[1]))
-                        n += 1
-            received[name] += n
-
-        return on_message
+        for name, sub in list(self._subs.items()):
+            n = 0
+            with sub.handle:
+                while n < DRAIN_LIMIT:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    if name not in self._declared:
+                        self._declare(name)
+                    sink.put(name, taken[0], *_times(taken[1]))
+                    n += 1
+            if n:
+                self._received[name] += n
+                total += n
+        return total
 
     def _declare(self, name: str) -> None:
         infos = self.node.get_publishers_info_by_topic(name)
@@ -351,21 +347,10 @@ class Recorder:
         """
         start = last = time.monotonic()
         while time.monotonic() - last < quiet_s and time.monotonic() - start < max_s:
-            for name, sub in list(self._subs.items()):
-                n = 0
-                with sub.handle:
-                    while True:
-                        taken = sub.handle.take_message(sub.msg_type, True)
-                        if taken is None:
-                            break
-                        if name not in self._declared:
-                            self._declare(name)
-                        self.sink.put(name, taken[0], *_times(taken[1]))
-                        n += 1
-                if n:
-                    self._received[name] = self._received.get(name, 0) + n
-                    last = time.monotonic()
-            time.sleep(0.01)
+            if self.poll():
+                last = time.monotonic()
+            else:
+                time.sleep(0.01)
 
     def finish(self) -> int:
         self.sink.close()
@@ -382,35 +367,36 @@ class Recorder:
         return 0 if self.sink.written == total else 1
 
 
+def _never_called(_data: bytes) -> None:  # pragma: no cover (no executor spins)
+    raise AssertionError("jem_recorder takes its samples by polling")
+
+
 def run(_options: argparse.Namespace | None, _argv: list[str]) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     node = rclpy.create_node(wire.RECORDER_NODE)
     params = declare_parameters(node, SPECS)
     recorder = Recorder(node, params)
-    # SingleThreadedExecutor: the EventsExecutor did not stop on SIGINT under this load
-    # (see rmw_fastrtps#890); the drain in the callback gives the throughput instead.
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     # Our own SIGINT/SIGTERM handling instead of rclpy's (which shuts the context down at
-    # once): stop spinning, then take what DDS has delivered but nobody has taken yet.
+    # once): stop polling, then take what DDS has delivered but nobody has taken yet.
     stop = threading.Event()
-    wake = node.create_guard_condition(lambda: None)
 
     def on_signal(_signum: int, _frame: Any) -> None:
         stop.set()
-        wake.trigger()
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     try:
+        next_discovery = time.monotonic() + recorder.discovery_period_s
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            if not recorder.poll():
+                time.sleep(POLL_S)
+            if time.monotonic() >= next_discovery:
+                recorder.discover()
+                next_discovery = time.monotonic() + recorder.discovery_period_s
         recorder.drain_all()
     finally:
         code = recorder.finish()
-        executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
     return code
 
