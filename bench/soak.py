@@ -105,6 +105,8 @@ def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
                 f"end_time:={seconds:g}",
                 "-p",
                 "effort_timeout_ms:=500.0",
+                "-p",
+                "realtime_min_subscribers:=2",  # the controller and the recorder
             ],
         }
         logs = {name: open(Path(tmp) / f"{name}.log", "w") for name in NODES}  # noqa: SIM115

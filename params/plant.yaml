@@ -42,6 +42,8 @@ jem_plant:
     lockstep_min_subscribers: 1
     # lockstep: matched /clock subscribers required before the first state (1 with a recorder)
     lockstep_min_clock_subscribers: 0
+    # realtime: matched subscribers of both state topics before the first cycle (0: at once)
+    realtime_min_subscribers: 0
     # lockstep: wall time [s] to wait for the effort answering a state before exit 1
     lockstep_timeout_s: 10.0
     # period of the /diagnostics status (wall clock) [s]

@@ -274,3 +274,22 @@ def test_lockstep_waits_for_the_clock_subscribers_it_is_told_of(run_node, params
     assert plant.wait(timeout=20) == 0, plant.stderr()
     ros_peer.spin_for(0.5)
     assert stamp_to_ns(late_clock[0].clock) == 0  # the late reader got state 0's clock too
+
+
+def test_realtime_waits_for_its_state_subscribers(run_node, params_file, ros_peer):
+    """realtime_min_subscribers: no cycle runs (no state is published) until both state
+    topics have that many matched readers, so a recorder started with the controller
+    gets the run from its first state."""
+    ctl = FakeController(ros_peer)  # one reader of each state topic
+    plant = _start(run_node, params_file, mode="realtime", realtime_min_subscribers=2)
+    assert plant.wait_for_output("realtime: waiting for 2 subscriber(s)", timeout=20)
+    ros_peer.spin_for(1.0)
+    assert ctl.states == [] and ctl.motor == [], plant.stderr()
+    second = ros_peer.subscribe(JointState, "/jem/joint_states", qos.STATE_QOS)
+    assert not ros_peer.spin_until(lambda: bool(ctl.states), 1.0)  # motor_states still 1
+    ros_peer.subscribe(JointState, "/jem/motor_states", qos.STATE_QOS)
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 10 and len(second) >= 10, 20)
+    first = min(stamp_to_ns(m.header.stamp) for m in ctl.states + second)
+    assert stamp_to_ns(ctl.states[0].header.stamp) == stamp_to_ns(second[0].header.stamp) == first
+    rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
+    assert rc == 0, plant.stderr()

@@ -151,6 +151,14 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         range=(0, 100),
     ),
     ParamSpec(
+        "realtime_min_subscribers",
+        "integer",
+        0,
+        "realtime: matched subscribers of both state topics required before the first cycle "
+        "(the controller and a recorder: 2, so a recorded run loses no state); 0: start at once",
+        range=(0, 100),
+    ),
+    ParamSpec(
         "lockstep_timeout_s",
         "double",
         10.0,
@@ -190,6 +198,7 @@ class PlantConfig:
     effort_timeout_ns: int
     lockstep_min_subscribers: int
     lockstep_min_clock_subscribers: int
+    realtime_min_subscribers: int
     lockstep_timeout_s: float
     diagnostics_period_s: float
     log_throttle_s: float
@@ -263,6 +272,7 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         effort_timeout_ns=round(float(values["effort_timeout_ms"]) * 1e6),
         lockstep_min_subscribers=int(values["lockstep_min_subscribers"]),
         lockstep_min_clock_subscribers=int(values["lockstep_min_clock_subscribers"]),
+        realtime_min_subscribers=int(values["realtime_min_subscribers"]),
         lockstep_timeout_s=float(values["lockstep_timeout_s"]),
         diagnostics_period_s=float(values["diagnostics_period_s"]),
         log_throttle_s=float(values["log_throttle_s"]),

@@ -350,9 +350,28 @@ class PlantNode(Node):
         del executor  # realtime spins nothing
         self.arm.engage()  # brakes on until the first effort
         self._braked_since_ns = -1
+        if not self._wait_for_state_readers():
+            return EXIT_OK  # stopped while waiting
         self._realtime_loop()
         self.finish()
         return EXIT_OK
+
+    def _wait_for_state_readers(self) -> bool:
+        """Realtime: until both state topics have ``realtime_min_subscribers`` matched
+        readers (DDS counts; nothing to spin). False when stopped meanwhile."""
+        need = self.cfg.realtime_min_subscribers
+        if need == 0:
+            return True
+        self.get_logger().info(f"realtime: waiting for {need} subscriber(s) of the states")
+        while self.context.ok():
+            if (
+                self._joint_pub.get_subscription_count() >= need
+                and self._motor_pub.get_subscription_count() >= need
+                and self._all_known_readers_matched()
+            ):
+                return True
+            time.sleep(0.01)
+        return False
 
     def _take_efforts(self) -> None:
         """Every effort waiting on the subscription, oldest first, through ``_on_effort``."""
