@@ -121,6 +121,8 @@ def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
                 "mode:=realtime",
                 "-p",
                 f"end_time:={seconds:g}",
+                "-p",
+                "realtime_min_subscribers:=2",  # the controller and the recorder
             ],
         }
         procs: dict[str, subprocess.Popen] = {}
