@@ -91,11 +91,14 @@ class Watcher:
                 return values
         return None
 
-    def wait_plant(self, predicate, timeout: float) -> dict[str, str]:
+    def wait_plant(self, predicate, timeout: float, detail=lambda: "") -> dict[str, str]:
         ok = self.peer.spin_until(
             lambda: (s := self.plant_status()) is not None and predicate(s), timeout
         )
-        assert ok, f"plant diagnostics never satisfied the condition; last: {self.plant_status()}"
+        assert ok, (
+            f"plant diagnostics never satisfied the condition; last: {self.plant_status()}"
+            f"\n{detail()}"
+        )
         return self.plant_status()
 
     def controller_messages(self, level: int) -> list[str]:
@@ -176,9 +179,12 @@ def test_killed_controller_brakes_the_plant_and_a_restart_resumes_the_run(
     # controller's; it waits for two subscribers on each (the recorder and this peer).
     watch.subscribe_outputs()
     ctl2 = _controller(run_node, params_file, wait_for_subscribers=2)
+    # Generous: a new process loads the model and is discovered by three readers
+    # while the host is saturated.
     status = watch.wait_plant(
         lambda s: s["safe_state"] == "false" and int(s["efforts_applied"]) > applied_at_kill + 100,
-        timeout=30,
+        timeout=90,
+        detail=ctl2.stderr,
     )
     assert ctl2.alive() and plant.alive(), ctl2.stderr()
     assert "fresh efforts: brakes released" in plant.stderr().split("safe state:")[-1]
@@ -218,6 +224,9 @@ def test_killed_plant_stops_the_controller_commanding(run_node, params_file, ros
     watch.wait_plant(
         lambda s: s["safe_state"] == "false" and int(s["efforts_applied"]) > 100, timeout=30
     )
+    # The controller's /diagnostics writer matched with this peer (its health, once a
+    # second): else its one stale-state WARN could go out before the match and be lost.
+    assert ros_peer.spin_until(lambda: bool(watch.controller_messages(0)), 20), ctl.stderr()
     plant.stop(signal.SIGKILL)
     assert ros_peer.spin_until(
         lambda: any("commanding stopped" in m for m in watch.controller_messages(1)), 10
