@@ -69,6 +69,7 @@ from jem_msgs_py.convert import (
     stamp_to_ns,
 )
 from jem_msgs_py.params import declare_parameters, node_main
+from jem_msgs_py.take import take_pending
 
 EXIT_DIVERGED = 3
 DESCRIPTION = (
@@ -270,15 +271,9 @@ class ControllerNode:
         """``first`` and, with ``answer_states: latest``, every message still queued on
         ``sub``: the executor hands over one message per wake-up, so a controller that
         fell behind would otherwise answer its backlog, each answer staler than the last."""
-        msgs = [first]
-        if self.latest_only:
-            with sub.handle:
-                while len(msgs) < PENDING_LIMIT:
-                    taken = sub.handle.take_message(sub.msg_type, False)
-                    if taken is None:
-                        break
-                    msgs.append(taken[0])
-        return msgs
+        if not self.latest_only:
+            return [first]
+        return [first, *(msg for msg, _ in take_pending(sub, PENDING_LIMIT - 1))]
 
     def _on_joint_state(self, first: JointState) -> None:
         if self.exit_code is not None:

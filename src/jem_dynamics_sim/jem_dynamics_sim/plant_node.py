@@ -77,6 +77,7 @@ from jem_msgs_py.params import (
     declare_parameters,
     node_main,
 )
+from jem_msgs_py.take import take_pending
 
 from .brakes import BrakedArm
 from .cycle_stats import LatenessHistogram
@@ -375,13 +376,8 @@ class PlantNode(Node):
 
     def _take_efforts(self) -> None:
         """Every effort waiting on the subscription, oldest first, through ``_on_effort``."""
-        sub = self._effort_sub
-        with sub.handle:
-            while True:
-                taken = sub.handle.take_message(sub.msg_type, False)
-                if taken is None:
-                    return
-                self._on_effort(taken[0])
+        for msg, _ in take_pending(self._effort_sub):
+            self._on_effort(msg)
 
     def _realtime_loop(self) -> None:
         period = self.cfg.dt_ns

@@ -46,6 +46,7 @@ from jem_msgs_py.bag.select import TopicSelector
 from jem_msgs_py.bag.sink import RecordingSink
 from jem_msgs_py.bag.writer import BagWriter
 from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_main
+from jem_msgs_py.take import take_pending
 
 DEFAULT_TOPICS = ("/jem/**", "/diagnostics", "/clock")
 DEFAULT_STAMP_TOPICS = ("/clock", "/jem/**")  # stamped with sim time in lockstep runs
@@ -307,19 +308,15 @@ class Recorder:
         total = 0
         sink = self.sink
         for name, sub in list(self._subs.items()):
-            n = 0
-            with sub.handle:
-                while n < DRAIN_LIMIT:
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    if name not in self._declared:
-                        self._declare(name)
-                    sink.put(name, taken[0], *_times(taken[1]))
-                    n += 1
-            if n:
-                self._received[name] += n
-                total += n
+            samples = take_pending(sub, DRAIN_LIMIT)
+            if not samples:
+                continue
+            if name not in self._declared:
+                self._declare(name)
+            for data, info in samples:
+                sink.put(name, data, *_times(info))
+            self._received[name] += len(samples)
+            total += len(samples)
         return total
 
     def _declare(self, name: str) -> None:
