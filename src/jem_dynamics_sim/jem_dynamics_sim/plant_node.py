@@ -41,15 +41,16 @@ realtime
 The effort reported for j4..j12 with state k is the torque held over the step
 that ended at t_k (zero at k = 0), or the brake torque while braked.
 
-The node spins rclpy's ``SingleThreadedExecutor``; the experimental
-EventsExecutor is not offered (it crashes at shutdown, see ``docs/running.md``).
+One thread does everything. In lockstep it spins rclpy's
+``SingleThreadedExecutor`` (the experimental EventsExecutor is not offered: it
+crashes at shutdown, see ``docs/running.md``); in realtime it spins nothing and
+takes the efforts itself at the start of each cycle.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -123,7 +124,6 @@ class PlantNode(Node):
         self.arm = BrakedArm(model, self.cfg.plant, self.cfg.q0)
         self.sensors = Sensors(self.cfg.sensors)
         self._limit = self.cfg.plant.torque_limit
-        self._lock = threading.Lock()
         self.counters = diagnostics.Counters(COUNTERS)
         self.lateness = LatenessHistogram()  # realtime loop wake-up lateness
         self._last_log: dict[str, float] = {}
@@ -160,7 +160,8 @@ class PlantNode(Node):
             self._on_effort,
             qos.stream_qos(depth=depth),
         )
-        self.create_timer(self.cfg.diagnostics_period_s, self.publish_diagnostics)
+        if self.cfg.mode == "lockstep":  # realtime publishes them from its loop
+            self.create_timer(self.cfg.diagnostics_period_s, self.publish_diagnostics)
         end = f"{self.cfg.end_time:g} s" if self.cfg.end_step else "none"
         self.get_logger().info(
             f"mode {self.cfg.mode}, dt {self.cfg.plant.dt:g} s x {self.cfg.plant.substeps} RK4, "
@@ -169,8 +170,7 @@ class PlantNode(Node):
 
     # -- efforts -------------------------------------------------------------
     def _count(self, name: str) -> None:
-        with self._lock:
-            self.counters.add(name)
+        self.counters.add(name)
 
     def _warn_throttled(self, kind: str, text: str) -> None:
         """WARN at most once per ``log_throttle_s`` for each kind (the counters keep the rest)."""
@@ -200,11 +200,10 @@ class PlantNode(Node):
                 return
             self._answer = tau
             return
-        with self._lock:
-            if stamp_ns < self._last_stamp_ns:
-                self.counters.add("late")
-            self._latest = _Effort(tau, stamp_ns, rx_ns)
-            self._fresh += 1
+        if stamp_ns < self._last_stamp_ns:
+            self.counters.add("late")
+        self._latest = _Effort(tau, stamp_ns, rx_ns)
+        self._fresh += 1
 
     # -- states --------------------------------------------------------------
     def _publish_state(self, stamp_ns: int, tau: np.ndarray) -> None:
@@ -222,14 +221,12 @@ class PlantNode(Node):
                 self._joint_msg, stamp_ns, m.output_position, m.output_velocity, m.joint_effort
             )
         )
-        with self._lock:
-            self._last_stamp_ns = stamp_ns
-            self.counters.add("states_published")
+        self._last_stamp_ns = stamp_ns
+        self.counters.add("states_published")
 
     # -- diagnostics -----------------------------------------------------------
     def publish_diagnostics(self) -> None:
-        with self._lock:
-            counts = self.counters.as_dict()
+        counts = self.counters.as_dict()
         braked = self.cfg.mode == "realtime" and self.arm.braked
         if braked and counts["safe_state_entries"] > 0:
             level, message = diagnostics.ERROR, self._status_note
@@ -246,9 +243,8 @@ class PlantNode(Node):
             **counts,
         }
         if self.cfg.mode == "realtime":
-            with self._lock:
-                values["cycle_late_p99_us"] = round(self.lateness.quantile_us(0.99), 1)
-                values["cycle_late_max_us"] = round(self.lateness.max_us, 1)
+            values["cycle_late_p99_us"] = round(self.lateness.quantile_us(0.99), 1)
+            values["cycle_late_max_us"] = round(self.lateness.max_us, 1)
         status = diagnostics.diagnostic_status(
             f"{self.get_name()}: plant", level, message, values, HARDWARE_ID
         )
@@ -343,12 +339,11 @@ class PlantNode(Node):
         return True
 
     # -- realtime --------------------------------------------------------------
-    def run_realtime(self, executor: Any) -> int:
+    def run_realtime(self) -> int:
         """The 1 kHz loop in this thread; efforts are taken from the subscription at the
         start of each cycle and the diagnostics published from the loop, so no executor
         runs beside it (a second Python thread would contend for the GIL, and rclpy's
         executor spends ~100 us per wake-up rebuilding its wait set)."""
-        del executor  # realtime spins nothing
         self.arm.engage()  # brakes on until the first effort
         self._braked_since_ns = -1
         if not self._wait_for_state_readers():
@@ -392,27 +387,24 @@ class PlantNode(Node):
             if now < deadline:
                 time.sleep((deadline - now) * 1e-9)
                 now = time.monotonic_ns()
-            with self._lock:
-                self.lateness.add(now - deadline)  # this cycle's jitter [ns]
+            self.lateness.add(now - deadline)  # this cycle's jitter [ns]
             if now - deadline > period:
                 self._count("overruns")
                 if now - deadline > RESYNC_PERIODS * period:
                     deadline = now  # a stall (e.g. suspended): do not burst to catch up
             self._take_efforts()
             if self._k > 0:
-                with self._lock:
-                    latest, fresh = self._latest, self._fresh
-                    self._fresh = 0
-                    if fresh == 0:
-                        self.counters.add("missing")
+                latest, fresh = self._latest, self._fresh
+                self._fresh = 0
+                if fresh == 0:
+                    self.counters.add("missing")
                 self._update_brakes(latest, time.monotonic_ns(), timeout)
                 tau = zero if self.arm.braked or latest is None else latest.tau
                 self.arm.step(tau)
                 self._tau = tau
-                with self._lock:
-                    self.counters.add("steps")
-                    if not self.arm.braked and fresh:
-                        self.counters.add("efforts_applied")
+                self.counters.add("steps")
+                if not self.arm.braked and fresh:
+                    self.counters.add("efforts_applied")
             self._publish_state(clock.now().nanoseconds, self._tau)
             if self.cfg.end_step and self._k >= self.cfg.end_step:
                 self.get_logger().info(f"end time {self.cfg.end_time:g} s reached")
@@ -456,13 +448,15 @@ def _make_executor(node: Node) -> Any:
 def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     """Body of ``jem_plant`` under :func:`jem_msgs_py.params.node_main`."""
     node = PlantNode()
-    executor = _make_executor(node)
     try:
-        if node.cfg.mode == "lockstep":
+        if node.cfg.mode == "realtime":
+            return node.run_realtime()
+        executor = _make_executor(node)
+        try:
             return node.run_lockstep(executor)
-        return node.run_realtime(executor)
+        finally:
+            executor.shutdown(timeout_sec=0.5)
     finally:
-        executor.shutdown(timeout_sec=0.5)
         node.destroy_node()
 
 
