@@ -32,7 +32,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from jem_msgs_py.bag import BagReader
 from jem_msgs_py.diagnostics import status_values
@@ -105,6 +107,72 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
+STOP_ORDER = ("jem_plant", "jem_controller", "jem_recorder")
+
+
+@dataclass
+class NodeRun:
+    """What :func:`run_realtime_nodes` saw of the node processes."""
+
+    rss: dict[str, list[tuple[float, float]]]  # name -> (s after the start, VmRSS MB)
+    died: dict[str, int] = field(default_factory=dict)  # exited before the plant: code
+    plant_code: int | None = None  # None: the plant had not stopped by the deadline
+    exit_codes: dict[str, int] = field(default_factory=dict)  # after the stop
+
+
+def run_realtime_nodes(
+    cmds: dict[str, list[str]],
+    env: dict[str, str],
+    seconds: float,
+    sample_s: float,
+    outputs: dict[str, Any] | None = None,
+    stop_timeout_s: float = 10.0,
+) -> NodeRun:
+    """Start ``cmds`` in order, 1 s apart (the recorder and the controller subscribe
+    before the plant); sample each node's resident memory every ``sample_s`` while
+    ``jem_plant`` runs (at most ``seconds`` + 60 s); then SIGINT every node still
+    running, plant first, and kill one that does not stop within ``stop_timeout_s``.
+    ``outputs``: a file per node for its stdout and stderr (default: discarded)."""
+    procs: dict[str, subprocess.Popen] = {}
+    run = NodeRun(rss={name: [] for name in cmds})
+    try:
+        for name, cmd in cmds.items():
+            out = outputs[name] if outputs else subprocess.DEVNULL
+            procs[name] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
+            time.sleep(1.0)
+        t0 = time.monotonic()
+        plant = procs["jem_plant"]
+        while plant.poll() is None and time.monotonic() - t0 < seconds + 60.0:
+            now = time.monotonic() - t0
+            for name, proc in procs.items():
+                if proc.poll() is not None:
+                    run.died.setdefault(name, proc.returncode)
+                    continue
+                mb = _rss_mb(proc.pid)
+                if mb is not None:
+                    run.rss[name].append((now, mb))
+            time.sleep(sample_s)
+        run.plant_code = plant.poll()
+        for name, proc in procs.items():
+            if name != "jem_plant" and proc.poll() is not None:
+                run.died.setdefault(name, proc.returncode)
+        run.died.pop("jem_plant", None)  # its end is plant_code
+    finally:
+        for name in STOP_ORDER:
+            proc = procs.get(name)
+            if proc is None:
+                continue
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=stop_timeout_s)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            run.exit_codes[name] = proc.returncode
+    return run
+
+
 def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
     """Jitter, late efforts, bag loss and RSS growth of a realtime run of Sim 2."""
     env = _env(domain)
@@ -125,39 +193,14 @@ def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
                 "realtime_min_subscribers:=2",  # the controller and the recorder
             ],
         }
-        procs: dict[str, subprocess.Popen] = {}
-        rss: dict[str, list[tuple[float, float]]] = {name: [] for name in cmds}
-        try:
-            for name, cmd in cmds.items():
-                procs[name] = subprocess.Popen(
-                    cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-                )
-                time.sleep(1.0)  # the recorder and the controller subscribe before the plant
-            t0 = time.monotonic()
-            plant = procs["jem_plant"]
-            while plant.poll() is None and time.monotonic() - t0 < seconds + 60.0:
-                now = time.monotonic() - t0
-                for name, proc in procs.items():
-                    mb = _rss_mb(proc.pid) if proc.poll() is None else None
-                    if mb is not None:
-                        rss[name].append((now, mb))
-                time.sleep(1.0)
-            if plant.poll() is None:
-                raise RuntimeError("jem_plant did not stop at its end_time")
-            if plant.returncode != 0:
-                raise RuntimeError(f"jem_plant exited {plant.returncode}")
-        finally:
-            for name in ("jem_plant", "jem_controller", "jem_recorder"):
-                proc = procs.get(name)
-                if proc is not None and proc.poll() is None:
-                    proc.send_signal(signal.SIGINT)
-                    try:
-                        proc.wait(timeout=10.0)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
-                        proc.wait()
-        if procs["jem_recorder"].returncode != 0:
-            raise RuntimeError(f"jem_recorder exited {procs['jem_recorder'].returncode}")
+        run = run_realtime_nodes(cmds, env, seconds, sample_s=1.0)
+        if run.plant_code is None:
+            raise RuntimeError("jem_plant did not stop at its end_time")
+        if run.plant_code != 0:
+            raise RuntimeError(f"jem_plant exited {run.plant_code}")
+        if run.exit_codes["jem_recorder"] != 0:
+            raise RuntimeError(f"jem_recorder exited {run.exit_codes['jem_recorder']}")
+        rss = run.rss
         figures = _bag_figures(bag)
     p = figures["plant"]
     if not p:

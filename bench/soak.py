@@ -31,18 +31,15 @@ from __future__ import annotations
 import argparse
 import json
 import random
-import signal
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_graph import BIN, PLANT_TOPICS, _bag_figures, _env, _rss_mb
+from bench_graph import BIN, PLANT_TOPICS, _bag_figures, _env, run_realtime_nodes
 
 from jem_msgs_py.bag import BagReader
 
@@ -110,50 +107,16 @@ def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
             ],
         }
         logs = {name: open(Path(tmp) / f"{name}.log", "w") for name in NODES}  # noqa: SIM115
-        procs: dict[str, subprocess.Popen] = {}
-        rss: dict[str, list[tuple[float, float]]] = {name: [] for name in NODES}
-        died: dict[str, int] = {}
         try:
-            for name in NODES:
-                procs[name] = subprocess.Popen(
-                    cmds[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT
-                )
-                time.sleep(1.0)  # the recorder and the controller subscribe before the plant
-            t0 = time.monotonic()
-            plant = procs["jem_plant"]
-            while plant.poll() is None and time.monotonic() - t0 < seconds + 60.0:
-                now = time.monotonic() - t0
-                for name, proc in procs.items():
-                    if proc.poll() is not None:
-                        died.setdefault(name, proc.returncode)
-                        continue
-                    mb = _rss_mb(proc.pid)
-                    if mb is not None:
-                        rss[name].append((now, mb))
-                time.sleep(sample_s)
-            for name in ("jem_controller", "jem_recorder"):
-                if procs[name].poll() is not None:
-                    died.setdefault(name, procs[name].returncode)
-            if plant.poll() is None:
-                died["jem_plant"] = -1  # did not stop at its end_time
-            elif plant.returncode != 0:
-                died["jem_plant"] = plant.returncode
+            run = run_realtime_nodes(cmds, env, seconds, sample_s, logs, stop_timeout_s=15.0)
         finally:
-            exit_codes = {}
-            for name in ("jem_plant", "jem_controller", "jem_recorder"):
-                proc = procs.get(name)
-                if proc is None:
-                    continue
-                if proc.poll() is None:
-                    proc.send_signal(signal.SIGINT)
-                    try:
-                        proc.wait(timeout=15.0)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
-                        proc.wait()
-                exit_codes[name] = proc.returncode
             for fh in logs.values():
                 fh.close()
+        rss, died, exit_codes = run.rss, run.died, run.exit_codes
+        if run.plant_code is None:
+            died["jem_plant"] = -1  # did not stop at its end_time
+        elif run.plant_code != 0:
+            died["jem_plant"] = run.plant_code
         tails = {name: (Path(tmp) / f"{name}.log").read_text().splitlines()[-3:] for name in died}
         figures = _bag_figures(bag) if (bag / "metadata.yaml").exists() else {}
         health = _controller_health(bag) if figures else {}
