@@ -228,3 +228,34 @@ class RosPeer:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def start_bridge_to_socket(
+    run_node: Callable[..., NodeProcess], params_file: Callable[..., Path], **params: Any
+) -> tuple[NodeProcess, Any, int]:
+    """``jem_hil_bridge`` on a free UDP port whose target is a socket of the test.
+
+    Fast diagnostics (0.1 s) and one state subscriber required; ``params`` add to or
+    override the bridge parameters. Returns the bridge, the target socket (bound on
+    loopback, for the test to read commands from and send states with) and the
+    bridge's port.
+    """
+    import socket
+
+    from jem_controller.runner.hil import free_udp_port
+
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    port = free_udp_port()
+    path = params_file(
+        "jem_hil_bridge",
+        {
+            "port": port,
+            "target_port": target.getsockname()[1],
+            "diagnostics_period_s": 0.1,
+            "min_subscribers": 1,
+            **params,
+        },
+    )
+    bridge = run_node("jem_hil_bridge", "--ros-args", "--params-file", str(path))
+    return bridge, target, port

@@ -17,18 +17,17 @@ from __future__ import annotations
 
 import itertools
 import math
-import socket
 import time
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from helpers import start_bridge_to_socket
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from test_hil_bridge import SESSION, Diag, _commands, _state
 
-from jem_controller.runner.hil import free_udp_port
 from jem_dynamics_sim.model import Q0
 from jem_msgs_py import qos, topics
 from jem_msgs_py.convert import make_joint_state, stamp_to_ns
@@ -192,20 +191,7 @@ def test_controller_rejects_junk_states_and_bursts_and_answers_only_valid_ones(
 
 
 def test_bridge_rejects_bad_efforts_and_never_sends_them(run_node, ros_peer, params_file) -> None:
-    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    target.bind(("127.0.0.1", 0))
-    port = free_udp_port()
-    params = params_file(
-        "jem_hil_bridge",
-        {
-            "port": port,
-            "target_port": target.getsockname()[1],
-            "state_timeout_ms": 5000.0,
-            "diagnostics_period_s": 0.1,
-            "min_subscribers": 1,
-        },
-    )
-    bridge = run_node("jem_hil_bridge", "--ros-args", "--params-file", str(params))
+    bridge, target, port = start_bridge_to_socket(run_node, params_file, state_timeout_ms=5000.0)
     try:
         states = ros_peer.subscribe(JointState, _t(topics.JOINT_STATES), qos.STATE_QOS)
         diag = Diag(ros_peer)

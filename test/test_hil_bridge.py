@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from helpers import start_bridge_to_socket
 from sensor_msgs.msg import JointState
 
 from jem_controller.runner.hil import free_udp_port
@@ -91,23 +92,10 @@ def _wait(peer, cond: Callable[[], bool], timeout: float = 20.0) -> bool:
 
 
 def test_bridge_relays_drops_counts_and_watches(run_node, ros_peer, params_file) -> None:
-    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    target.bind(("127.0.0.1", 0))
+    bridge, target, port = start_bridge_to_socket(run_node, params_file, state_timeout_ms=3000.0)
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     stranger.bind(("127.0.0.1", 0))
-    port = free_udp_port()
     bridge_addr = ("127.0.0.1", port)
-    params = params_file(
-        "jem_hil_bridge",
-        {
-            "port": port,
-            "target_port": target.getsockname()[1],
-            "state_timeout_ms": 3000.0,
-            "diagnostics_period_s": 0.1,
-            "min_subscribers": 1,
-        },
-    )
-    bridge = run_node("jem_hil_bridge", "--ros-args", "--params-file", str(params))
     try:
         states: list[JointState] = ros_peer.subscribe(
             JointState, "/jem/joint_states", qos.STATE_QOS
