@@ -87,7 +87,9 @@ def step_time_s(stamp_ns: int, first_ns: int) -> float:
 def output_messages(stamp_ns: int, out: Any) -> list[tuple[str, Any]]:
     """Messages that answer the state stamped ``stamp_ns`` (relative topic names, in order).
 
-    Shared by the node and the offline runner, so both record the same bytes.
+    Each message built anew: the reference construction. The node and the offline runner
+    use :class:`OutputMessages`, which refills one message per topic and gives these
+    messages field for field (``test/test_output_messages.py``).
     The effort is left out when the step diverged: a divergent torque is never commanded.
     """
     stamp = ns_to_stamp(stamp_ns)
