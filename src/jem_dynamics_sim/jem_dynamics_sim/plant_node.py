@@ -24,10 +24,12 @@ lockstep
     exit 1. Deterministic: the trajectory is the offline runner's, bit for bit.
 
 realtime
-    A dedicated thread runs a 1 kHz loop on absolute deadlines
-    (``time.monotonic_ns``): each cycle integrates one step with the latest
-    valid effort (zero-order hold) and publishes the states stamped by the ROS
-    clock. Counts ``missing`` (a cycle without a new effort), ``late`` (an
+    The node's thread runs a 1 kHz loop on absolute deadlines
+    (``time.monotonic_ns``): each cycle takes the efforts waiting on the
+    subscription, integrates one step with the latest valid effort (zero-order
+    hold) and publishes the states stamped by the ROS clock (and, every
+    ``diagnostics_period_s``, the diagnostics). With ``realtime_min_subscribers``
+    the first cycle waits for that many readers of both state topics. Counts ``missing`` (a cycle without a new effort), ``late`` (an
     effort answering an older state than the newest one published) and
     ``overruns`` (a cycle started more than one period late), and the wake-up
     lateness of every cycle (``cycle_late_p99_us``, ``cycle_late_max_us`` in the
