@@ -29,7 +29,8 @@ realtime
     subscription, integrates one step with the latest valid effort (zero-order
     hold) and publishes the states stamped by the ROS clock (and, every
     ``diagnostics_period_s``, the diagnostics). With ``realtime_min_subscribers``
-    the first cycle waits for that many readers of both state topics. Counts ``missing`` (a cycle without a new effort), ``late`` (an
+    the first cycle waits for that many readers of both state topics. Counts
+    ``missing`` (a cycle without a new effort), ``late`` (an
     effort answering an older state than the newest one published) and
     ``overruns`` (a cycle started more than one period late), and the wake-up
     lateness of every cycle (``cycle_late_p99_us``, ``cycle_late_max_us`` in the
