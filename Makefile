@@ -7,18 +7,24 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PKGS := src/jem_msgs_py src/jem_dynamics_sim src/jem_controller
 PKG_META := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+# The compiled core: rebuilt (incrementally, in src/jem_core/build) when a source changes.
+CORE := src/jem_core
+CORE_SRC := $(CORE)/CMakeLists.txt $(CORE)/pyproject.toml $(wildcard $(CORE)/src/*.cpp $(CORE)/src/*.hpp)
 PYTEST_ARGS ?=
 
 .PHONY: install run test lint format bench results lock clean soak
 
 install: $(STAMP)
 
-# Rebuilt only when the requirements, pins or package metadata change.
-$(STAMP): requirements.txt requirements-dev.txt constraints.txt $(PKG_META)
+# Rebuilt only when the requirements, pins, package metadata or the core's sources change.
+# The core compiles against the venv's own pin (no build isolation): 2-4 minutes the first
+# time, about 1.5 GB of RAM per translation unit.
+$(STAMP): requirements.txt requirements-dev.txt requirements-build.txt constraints.txt $(PKG_META) $(CORE_SRC)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt pip setuptools wheel
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -r requirements.txt -r requirements-dev.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -r requirements.txt -r requirements-dev.txt -r requirements-build.txt
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e $(CORE)
 	touch $(STAMP)
 
 # The main job: the paper's Sim 4 (automatic switching on det A) through the ROS graph.
@@ -55,10 +61,10 @@ soak: install
 # Re-resolve the newest versions and rewrite the pins (a deliberate act).
 lock:
 	rm -rf .lockvenv && $(PYTHON) -m venv .lockvenv
-	.lockvenv/bin/pip install --quiet -r requirements.txt -r requirements-dev.txt pytest-timeout
+	.lockvenv/bin/pip install --quiet -r requirements.txt -r requirements-dev.txt -r requirements-build.txt pytest-timeout
 	{ echo "# Every distribution the venv holds, pinned: two installs a month apart get the same set."; \
 	  echo "# Regenerate with: make lock"; \
-	  .lockvenv/bin/pip freeze --all | grep -v '_' | grep -vE '^(rclpy|rcutils)=='; } > constraints.txt
+	  .lockvenv/bin/pip freeze --all | sed 's/^scikit_build_core==/scikit-build-core==/' | grep -v '_' | grep -vE '^(rclpy|rcutils)=='; } > constraints.txt
 	rm -rf .lockvenv
 
 clean:

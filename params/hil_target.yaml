@@ -7,6 +7,9 @@ jem_hil_target:
     # realtime: 1 kHz on absolute deadlines, zero-order hold of the latest valid command; stepped:
     # one step per command answering the latest state (deterministic, like the plant's lockstep)
     mode: "realtime"
+    # implementation of the step: compiled (C++, jem_core) or reference (the Python
+    # integrator the docs describe; same results to round-off)
+    backend: "compiled"
     # step (sample) period [s]
     dt: 0.001
     # RK4 sub-steps per step

@@ -5,6 +5,9 @@ jem_plant:
     # lockstep: wait for the effort answering each state, sim time on /clock (deterministic);
     # realtime: 1 kHz wall-clock loop, zero-order hold of the latest effort
     mode: "lockstep"
+    # implementation of the step: compiled (C++, jem_core) or reference (the Python
+    # integrator the docs describe; same results to round-off)
+    backend: "compiled"
     # step (sample) period [s]
     dt: 0.001
     # RK4 sub-steps per step

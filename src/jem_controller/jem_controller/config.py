@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 LAWS = ("rmc", "vsc", "mcc")
+BACKENDS = ("compiled", "reference")  # the C++ step (jem_core) or the Python reference
 D_MC_SIGNS = ("damping", "printed")
 SWITCHING_MODES = ("none", "manual", "auto")
 # Singularity measures the supervisor can switch on (see measures.py for each definition).
@@ -181,16 +182,22 @@ class DivergenceSpec:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Whole controller configuration. law "mcc" means vsc with the supervisor switching to mcc."""
+    """Whole controller configuration. law "mcc" means vsc with the supervisor switching to mcc.
+
+    backend: "compiled" runs the step in C++ (:mod:`jem_core`), "reference" in the Python
+    modules of this package (same results to round-off; for debugging and for reading).
+    """
 
     law: str = "vsc"
     gains: Gains = field(default_factory=Gains)
     path: PathSpec = field(default_factory=PathSpec)
     switching: SwitchingSpec = field(default_factory=SwitchingSpec)
     divergence: DivergenceSpec = field(default_factory=DivergenceSpec)
+    backend: str = "compiled"
 
     def __post_init__(self) -> None:
         _choice("law", self.law, LAWS)
+        _choice("backend", self.backend, BACKENDS)
         if self.law == "mcc" and self.switching.mode == "none":
             raise ConfigError("switching.mode: law 'mcc' needs 'manual' or 'auto', got 'none'")
         if self.law != "mcc" and self.switching.mode != "none":

@@ -5,6 +5,11 @@ Per step: the model quantities at (q, v) (:mod:`.quantities`), the desired pose 
 (:mod:`.supervisor`, law "mcc" only), the active law's torque (:mod:`.laws`) and the divergence
 check (:mod:`.divergence`). No ROS here: the controller node and the offline runner both call
 :meth:`Controller.step` with the arrays a JointState carries.
+
+``config.backend`` selects the implementation of the step: "compiled" (default) runs all of
+the above in C++ (:mod:`jem_core`, operation for operation the same), "reference" runs these
+Python modules, which are what the docstrings describe and what the agreement tests hold the
+compiled step to.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from jem_controller.config import ControllerConfig
-from jem_controller.divergence import DivergenceDetector
+from jem_controller.divergence import Divergence, DivergenceDetector
 from jem_controller.laws import (
     Law,
     LawInput,
@@ -92,15 +97,30 @@ class Controller:
         }
         self.detector = DivergenceDetector(config.divergence)
         self.last_quantities: Quantities | None = None
+        self._core = None
+        if config.backend == "compiled":
+            self._core = _compiled_core(model, config, q_init)
+            self._events: list[SwitchEvent] = []
+            self._views = _OutputViews()
+
+    @property
+    def backend(self) -> str:
+        return self.config.backend
 
     @property
     def mode(self) -> Mode:
+        if self._core is not None:
+            return Mode(self._core.mode)
         return self.supervisor.mode
 
     @property
     def last_measures(self) -> Measures | None:
         """Every measure at the last step's state (computed on demand: the step itself forms
         only the supervisor's measure and the two the status carries)."""
+        if self._core is not None:
+            if not self._core.has_quantities:
+                return None
+            return Measures(*(float(x) for x in self._core.all_measures()))
         if self.last_quantities is None:
             return None
         return compute_measures(self.last_quantities, self.det_a_start)
@@ -108,7 +128,7 @@ class Controller:
     @property
     def events(self) -> list[SwitchEvent]:
         """Every switch so far, in order."""
-        return self.supervisor.events
+        return self._events if self._core is not None else self.supervisor.events
 
     def step(
         self, t: float, q: np.ndarray, v: np.ndarray, q_motor: np.ndarray | None = None
@@ -122,6 +142,8 @@ class Controller:
         v = _state("v", v)
         if q_motor is not None:
             _state("q_motor", q_motor)
+        if self._core is not None:
+            return self._step_compiled(t, q, v)
         Q = self.evaluator.evaluate(q, v)
         # Only what this step uses: det A and sigma ratio of J_m (status) and the configured
         # measure (status, supervisor). The other diagnostics: ``last_measures``.
@@ -176,3 +198,72 @@ class Controller:
             switched=switched,
             diverged=None if div is None else str(div),
         )
+
+    def _step_compiled(self, t: float, q: np.ndarray, v: np.ndarray) -> ControlOutput:
+        """:meth:`step` in C++; the output arrays are views of one fresh buffer per step."""
+        core = self._core
+        buf, views = self._views.new()
+        flags = core.step_into(t, q, v, buf)
+        switched = bool(flags & 4)
+        if switched:
+            t_e, frm, to, measure, reason, hold = core.last_event()
+            self._events.append(
+                SwitchEvent(t_e, Mode(frm), Mode(to), measure, reason, momentum_hold=hold)
+            )
+        diverged = None
+        if flags & 8:
+            t_d, reason = core.divergence()
+            diverged = str(Divergence(t=t_d, reason=reason))
+        return ControlOutput(
+            tau=views[0],
+            mode=Mode(flags & 3),
+            status=views[1],
+            ee_position=views[2],
+            ee_quaternion_xyzw=views[3],
+            ee_position_desired=views[4],
+            ee_quaternion_desired_xyzw=views[5],
+            momentum=views[6],
+            switched=switched,
+            diverged=diverged,
+        )
+
+
+class _OutputViews:
+    """Slices of a flat output buffer laid out as ``jem_core.OUTPUT_LAYOUT``."""
+
+    def __init__(self) -> None:
+        import jem_core
+
+        self._size = jem_core.OUTPUT_SIZE
+        self._slices = tuple(slice(o, o + n) for _, o, n in jem_core.OUTPUT_LAYOUT)
+
+    def new(self) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        buf = np.empty(self._size)
+        return buf, tuple(buf[s] for s in self._slices)
+
+
+def _compiled_core(model: pin.Model, config: ControllerConfig, q_init: np.ndarray):
+    """The C++ controller for ``config`` (every field of the Python configuration)."""
+    import jem_core
+
+    s = jem_core.ControllerSettings()
+    s.law = getattr(jem_core.Law, config.law)
+    g = config.gains
+    s.K_p, s.K_d, s.G_M, s.G_m, s.D_m = g.K_p, g.K_d, g.G_M, g.G_m, g.D_m
+    s.d_mc_signed = g.d_mc_signed
+    p = config.path
+    s.direction, s.length_m, s.duration_s, s.start_s = (
+        p.direction,
+        p.length_m,
+        p.duration_s,
+        p.start_s,
+    )
+    w = config.switching
+    s.switch_mode = getattr(jem_core.SwitchMode, w.mode)
+    s.t_in, s.t_out, s.measure = w.t_in, w.t_out, w.measure
+    s.enter_below, s.exit_above, s.min_dwell_s = w.enter_below, w.exit_above, w.min_dwell_s
+    d = config.divergence
+    s.tau_limit = d.tau_limit
+    s.ee_pos_error_limit_m = d.ee_pos_error_limit_m
+    s.ee_ori_error_limit_rad = d.ee_ori_error_limit_rad
+    return jem_core.ControllerCore(jem_core.chain(model), s, np.asarray(q_init, dtype=float))

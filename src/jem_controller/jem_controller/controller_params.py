@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from jem_controller.config import (
+    BACKENDS,
     D_MC_SIGNS,
     LAWS,
     MEASURES,
@@ -41,6 +42,14 @@ SPECS: tuple[ParamSpec, ...] = (
         _D.law,
         "control law: rmc (25), vsc (28), mcc = vsc + mcc (18) switching",
         choices=LAWS,
+    ),
+    ParamSpec(
+        "backend",
+        "string",
+        "compiled",
+        "implementation of the step: compiled (C++, jem_core) or reference (the Python modules "
+        "the docs describe; same results to round-off, ~10x slower)",
+        choices=BACKENDS,
     ),
     # Gains (section 5.1), diagonal matrices as vectors.
     ParamSpec(
@@ -276,6 +285,7 @@ def build_config(values: Mapping[str, Any]) -> ControllerConfig:
     try:
         return ControllerConfig(
             law=v["law"],
+            backend=v["backend"],
             gains=Gains(
                 K_p=v["gains.K_p"],
                 K_d=v["gains.K_d"],

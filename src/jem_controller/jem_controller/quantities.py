@@ -128,40 +128,40 @@ class QuantityEvaluator:
     def evaluate(self, q: np.ndarray, v: np.ndarray) -> Quantities:
         """All quantities at the measured output-side state q (12,) [rad], v (12,) [rad/s].
 
-        Pinocchio passes per call: ``computeAllTerms`` (M, nle, joint Jacobians, kinematics),
-        ``computeCoriolisMatrix`` (C, and the joint Jacobian time variation ``data.dJ`` as a
-        by-product: the same ov x J columns ``computeJointJacobiansTimeVariation`` forms, so
-        that pass is not repeated), the subtree CoM Jacobian from the kinematics already in
-        ``data``, and the two CoM-acceleration passes of the polarisation (on ``_aux``).
+        Pinocchio passes per call: ``crba`` (M), ``computeCoriolisMatrix`` (C, with the
+        kinematics, the joint Jacobians and their time variation ``data.dJ`` as by-products:
+        the same ov x J columns ``computeJointJacobiansTimeVariation`` forms, so that pass is
+        not repeated), the subtree CoM Jacobian from the kinematics already in ``data``, and
+        the two CoM-acceleration passes of the polarisation (on ``_aux``).
         """
         model, data = self.model, self.data
         q = np.array(q, dtype=float)  # copies: Quantities keeps the state it was made from
         v = np.array(v, dtype=float)
         v_m = v[MINI]
 
-        # Inertia matrix, nonlinear effects, joint Jacobians and kinematics in one pass.
-        pin.computeAllTerms(model, data, q, v)
-        M = data.M  # crba fills the upper triangle only; H_Mm lies in it
+        # Inertia matrix (CRBA), then the Coriolis matrix with the kinematics, the joint
+        # Jacobians and their time variation as by-products (no full computeAllTerms: the
+        # nonlinear effects are C v at zero gravity, and the CoM terms come below).
+        M = pin.crba(model, data, q)  # the upper triangle only; H_Mm lies in it
         H_M = M[MACRO, MACRO].copy()
         H_M[self._il3] = H_M.T[self._il3]
         H_m = M[MINI, MINI].copy()
         H_m[self._il9] = H_m.T[self._il9]
         H_Mm = M[MACRO, MINI].copy()
-        c_m = data.nle[MINI].copy()  # C(q, v) v of the mini rows (gravity is zero here)
+        C = pin.computeCoriolisMatrix(model, data, q, v)
+        c_m = C[MINI] @ v  # C(q, v) v of the mini rows: the nonlinear effects (no gravity)
+        # dM/dt = C + C^T (Pinocchio's C satisfies the skew-symmetry property); only the
+        # macro-mini block times qd_m: (C_Mm + C_mM^T) qd_m.
+        dH_Mm_qd = C[MACRO, MINI] @ v_m + C[MINI, MACRO].T @ v_m  # [kg m^2/s * rad/s] = [N m]
         oMf = pin.updateFramePlacement(model, data, self.tool_id)
         J = pin.getFrameJacobian(model, data, self.tool_id, pin.LOCAL_WORLD_ALIGNED)
         ee_position = oMf.translation.copy()
         ee_rotation = oMf.rotation.copy()
-
-        # dM/dt = C + C^T (Pinocchio's C satisfies the skew-symmetry property); only the
-        # macro-mini block times qd_m: (C_Mm + C_mM^T) qd_m.
-        C = pin.computeCoriolisMatrix(model, data, q, v)
-        dH_Mm_qd = C[MACRO, MINI] @ v_m + C[MINI, MACRO].T @ v_m  # [kg m^2/s * rad/s] = [N m]
         dJ = pin.getFrameJacobianTimeVariation(model, data, self.tool_id, pin.LOCAL_WORLD_ALIGNED)
         dJ_qd = dJ @ v
 
         # Mini-arm momentum coupling: total mass of the j4 subtree times its CoM Jacobian
-        # (from the kinematics of computeAllTerms above).
+        # (from the kinematics of computeCoriolisMatrix above).
         Jc = pin.jacobianSubtreeCenterOfMass(model, data, self.mini_root)
         mass = float(data.mass[self.mini_root])  # [kg]
         H_bm = mass * Jc[:, MINI]  # [kg m]

@@ -61,6 +61,7 @@ class BrakedArm:
             dt=params.dt,
             substeps=params.substeps,
             torque_limit=np.zeros(0),
+            backend=params.backend,
         )
 
     @property

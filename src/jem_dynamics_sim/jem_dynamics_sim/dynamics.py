@@ -31,6 +31,11 @@ dissipated in the dampers, so that the energy balance::
 
 can be checked without quadrature error.
 
+Two implementations of one step: ``backend = "compiled"`` (default) runs it in C++
+(:mod:`jem_core`, the same operations against Pinocchio's C++ API), ``"reference"`` runs
+the Python below, which is what this docstring describes and what the agreement tests
+compare the compiled step against.
+
 The plant also works on a chain of any length whose first three joints are
 the flexible ones (e.g. the macro arm with the mini arm locked, see
 :func:`jem_dynamics_sim.model.lock_mini_arm`); then ``tau`` has ``nv - 3``
@@ -46,6 +51,8 @@ import numpy as np
 import pinocchio as pin
 
 from .model import N_PASSIVE, default_urdf_path, load_model
+
+BACKENDS = ("compiled", "reference")
 
 
 @lru_cache(maxsize=1)
@@ -80,6 +87,7 @@ class PlantParams:
         torque_limit: |tau| bound of joints 4-12 [N m] (default: the URDF
             effort limits). The plant itself applies what it is given; the
             plant node rejects commands beyond this bound.
+        backend: "compiled" (C++, :mod:`jem_core`) or "reference" (the Python step).
     """
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 8000.0))
@@ -90,9 +98,14 @@ class PlantParams:
     dt: float = 1e-3
     substeps: int = 1
     torque_limit: np.ndarray = field(default_factory=lambda: np.array(_default_torque_limit()))
+    backend: str = "compiled"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.backend not in BACKENDS:
+            raise ValueError(
+                f"PlantParams.backend: {self.backend!r} is not one of {', '.join(BACKENDS)}"
+            )
         set_(self, "stiffness", _vector("stiffness", self.stiffness, N_PASSIVE))
         set_(self, "damping_macro", _vector("damping_macro", self.damping_macro, N_PASSIVE))
         set_(self, "damping_mini", _vector("damping_mini", self.damping_mini, None))
@@ -183,6 +196,21 @@ class FlexibleJointPlant:
         self.steps = 0
         self._work_tau = 0.0  # [J] actuator work, integral of tau . qd_m
         self._work_damping = 0.0  # [J] dissipated, integral of qd^T D qd
+        self._core = None
+        if params.backend == "compiled":
+            import jem_core
+
+            self._core = jem_core.PlantCore(
+                jem_core.chain(model),
+                params.stiffness,
+                params.damping_macro,
+                params.damping_mini,
+                params.dt,
+                params.substeps,
+                q,
+                v,
+                q_mot,
+            )
 
     # -- state -----------------------------------------------------------------
     @property
@@ -195,14 +223,18 @@ class FlexibleJointPlant:
         return self.steps * self.params.dt
 
     @property
+    def backend(self) -> str:
+        return self.params.backend
+
+    @property
     def q(self) -> np.ndarray:
         """Output-side joint angles [rad] (copy)."""
-        return self._q.copy()
+        return self._core.q if self._core is not None else self._q.copy()
 
     @property
     def v(self) -> np.ndarray:
         """Output-side joint velocities [rad/s] (copy)."""
-        return self._v.copy()
+        return self._core.v if self._core is not None else self._v.copy()
 
     @property
     def q_motor_macro(self) -> np.ndarray:
@@ -212,14 +244,14 @@ class FlexibleJointPlant:
     @property
     def q_motor(self) -> np.ndarray:
         """Motor-side angles of all joints [rad]: held on 1-3, = output on the rest."""
-        out = self._q.copy()
+        out = self.q
         out[:N_PASSIVE] = self._q_motor_macro
         return out
 
     @property
     def deflection(self) -> np.ndarray:
         """Output minus motor side of joints 1-3 [rad]."""
-        return self._q[:N_PASSIVE] - self._q_motor_macro
+        return self.q[:N_PASSIVE] - self._q_motor_macro
 
     # -- dynamics --------------------------------------------------------------
     def joint_torques(self, tau: np.ndarray) -> np.ndarray:
@@ -229,6 +261,9 @@ class FlexibleJointPlant:
         the commanded ``tau`` (what a joint torque sensor of a rigid joint reads).
         """
         out = np.empty(self._n)
+        if self._core is not None:
+            self._core.joint_torques_into(np.asarray(tau, dtype=float), out)
+            return out
         out[N_PASSIVE:] = tau
         out[:N_PASSIVE] = (
             -self.params.stiffness * (self._q[:N_PASSIVE] - self._q_motor_macro)
@@ -238,6 +273,10 @@ class FlexibleJointPlant:
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qdd [rad/s^2] of eq. (17) at (q, v) with actuator torque ``tau`` [N m]."""
+        if self._core is not None:
+            return self._core.acceleration(
+                np.asarray(q, dtype=float), np.asarray(v, dtype=float), np.asarray(tau, float)
+            )
         tau_full = np.zeros(self._n)
         tau_full[N_PASSIVE:] = tau
         q = np.asarray(q, dtype=float)
@@ -255,6 +294,10 @@ class FlexibleJointPlant:
         """
         if np.shape(tau) != self._tau_shape:
             raise ValueError(f"plant: tau must have shape {self._tau_shape}, got {np.shape(tau)}")
+        if self._core is not None:
+            self._core.step(np.asarray(tau, dtype=float))  # checks finiteness itself
+            self.steps += 1
+            return
         tau_full = self._tau_full
         tau_full[N_PASSIVE:] = tau
         if not np.isfinite(tau_full).all():
@@ -297,10 +340,14 @@ class FlexibleJointPlant:
     # -- energy ----------------------------------------------------------------
     def kinetic_energy(self) -> float:
         """1/2 qd^T M(q) qd [J]."""
+        if self._core is not None:
+            return self._core.kinetic_energy()
         return float(pin.computeKineticEnergy(self._model, self._data, self._q, self._v))
 
     def spring_energy(self) -> float:
         """1/2 (q_M - q_mot)^T K_M (q_M - q_mot) [J]."""
+        if self._core is not None:
+            return self._core.spring_energy()
         dq = self._q[:N_PASSIVE] - self._q_motor_macro
         return float(0.5 * dq @ (self.params.stiffness * dq))
 
@@ -311,11 +358,13 @@ class FlexibleJointPlant:
     @property
     def actuator_work(self) -> float:
         """Work done by tau on joints 4-12 since the start [J]."""
-        return self._work_tau
+        return self._core.actuator_work if self._core is not None else self._work_tau
 
     @property
     def dissipated_energy(self) -> float:
         """Energy dissipated in all joint dampers since the start [J] (>= 0)."""
+        if self._core is not None:
+            return self._core.dissipated_energy
         return self._work_damping
 
 

@@ -26,6 +26,7 @@ LOOPBACK = "127.0.0.1"
 
 # Plant parameters that describe the arm and its sensors: what the target simulates.
 PHYSICS_PARAMS = (
+    "backend",
     "dt",
     "substeps",
     "end_time",

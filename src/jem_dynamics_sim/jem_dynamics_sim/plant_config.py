@@ -19,7 +19,7 @@ import numpy as np
 
 from jem_msgs_py.params import ParamError, ParamSpec
 
-from .dynamics import PlantParams
+from .dynamics import BACKENDS, PlantParams
 from .model import Q0_DEG, ModelError, load_model
 from .sensors import SensorParams
 
@@ -33,6 +33,14 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         "lockstep: wait for the effort answering each state, sim time on /clock "
         "(deterministic); realtime: 1 kHz wall-clock loop, zero-order hold of the latest effort",
         choices=MODES,
+    ),
+    ParamSpec(
+        "backend",
+        "string",
+        "compiled",
+        "implementation of the step: compiled (C++, jem_core) or reference (the Python "
+        "integrator the docs describe; same results to round-off)",
+        choices=BACKENDS,
     ),
     ParamSpec("dt", "double", 1e-3, "step (sample) period [s]", range=(1e-5, 0.1)),
     ParamSpec("substeps", "integer", 1, "RK4 sub-steps per step", range=(1, 1000)),
@@ -248,6 +256,7 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         dt=dt,
         substeps=int(values["substeps"]),
         torque_limit=limit,
+        backend=values["backend"],
     )
     sensors = SensorParams(
         output_resolution_rad=float(values["output_resolution_rad"]),
