@@ -46,9 +46,24 @@ TARGETS = {
 
 
 def _load(name: str):
+    """Import ``bench/<name>.py`` as module ``name``.
+
+    The module is registered in ``sys.modules`` before it runs: ``@dataclass`` (and
+    typing.get_type_hints) look the defining module up there; without it bench_graph's
+    dataclass fails with "'NoneType' object has no attribute '__dict__'".
+    """
+    if name in sys.modules:
+        return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
+    if spec is None or spec.loader is None:
+        raise ImportError(f"cannot load {HERE / f'{name}.py'}")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]  # a half-initialised module must not be found by a later import
+        raise
     return module
 
 
