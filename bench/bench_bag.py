@@ -5,7 +5,7 @@ Writes a lockstep-shaped bag (clock, joint/motor states, ee pose, momentum, stat
 Prints messages per second of each stage; ``run()`` returns the figures as a dict.
 A 40 s scenario is 240 k messages: divide by the rates to get its cost.
 
-    python bench/bench_bag.py [--steps 5000]
+    python bench/bench_bag.py [--steps 5000] [--smoke]
 """
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
 from bag_fixtures import write_run_bag
 
 from jem_msgs_py.bag import BagReader, verify
+
+# ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
+SMOKE = {"steps": 200}
 
 
 def run(steps: int = 5000) -> dict[str, float]:
@@ -56,7 +59,15 @@ def run(steps: int = 5000) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="1 ms steps to write")
+    parser.add_argument(
+        "--smoke", action="store_true", help="a short run that only checks the code"
+    )
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.steps = SMOKE["steps"]
+    if args.steps < 1:
+        print("bench_bag: --steps must be >= 1", file=sys.stderr)
+        return 2
     figures = run(args.steps)
     for key, value in figures.items():
         print(f"{key:26s} {value:12.1f}")

@@ -4,7 +4,7 @@ Runs each law on the plant (Sim 2/Sim 4 settings) for ``steps`` control steps an
 ``Controller.step`` alone (the plant step is excluded). Prints one line per law; ``run()``
 returns the figures as a dict for other scripts.
 
-    python bench/bench_controller.py [--steps 2000]
+    python bench/bench_controller.py [--steps 2000] [--smoke]
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 from jem_dynamics_sim.model import Q0, load_model
 
 DT = 1e-3  # [s]
+# ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
+SMOKE = {"steps": 20}
 
 CONFIGS = {
     "rmc": ControllerConfig(law="rmc"),
@@ -78,7 +80,10 @@ def run(steps: int = 2000) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Controller step time per law")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per law")
+    ap.add_argument("--smoke", action="store_true", help="a short run that only checks the code")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.steps = SMOKE["steps"]
     if args.steps < 10:
         print("bench_controller: --steps must be >= 10", file=sys.stderr)
         return 2

@@ -17,9 +17,11 @@ user runs them:
   memory of each node is sampled from ``/proc`` once a second; its growth is the last
   sample minus the first one 5 s after the plant started (start-up allocations excluded).
 
-    python bench/bench_graph.py [--realtime-s 20] [--rss-minutes 10]
+    python bench/bench_graph.py [--realtime-s 20] [--rss-minutes 10] [--smoke]
 
 ``--rss-minutes 10`` makes the realtime run the issue's 10-minute memory test.
+``--smoke`` runs the same code for a fraction of a second of lockstep and 2 s of
+realtime (no warm-up): it checks the bench works, its figures mean nothing.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ PLANT_STATUS = "jem_plant: plant"
 # What the realtime plant publishes per cycle (/clock only in lockstep: realtime runs on
 # the wall clock).
 PLANT_TOPICS = ("/jem/joint_states", "/jem/motor_states")
+# ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
+SMOKE = {"realtime_s": 2.0, "lockstep_s": (0.1, 0.3), "warmup_s": 0.0, "sample_s": 0.25}
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -173,7 +177,7 @@ def run_realtime_nodes(
     return run
 
 
-def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
+def realtime(domain: int, seconds: float, warmup_s: float = 5.0, sample_s: float = 1.0) -> dict:
     """Jitter, late efforts, bag loss and RSS growth of a realtime run of Sim 2."""
     env = _env(domain)
     with tempfile.TemporaryDirectory() as tmp:
@@ -193,7 +197,7 @@ def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
                 "realtime_min_subscribers:=2",  # the controller and the recorder
             ],
         }
-        run = run_realtime_nodes(cmds, env, seconds, sample_s=1.0)
+        run = run_realtime_nodes(cmds, env, seconds, sample_s=sample_s)
         if run.plant_code is None:
             raise RuntimeError("jem_plant did not stop at its end_time")
         if run.plant_code != 0:
@@ -228,9 +232,18 @@ def realtime(domain: int, seconds: float, warmup_s: float = 5.0) -> dict:
     }
 
 
-def run(realtime_s: float = 20.0) -> dict:
+def run(
+    realtime_s: float = 20.0,
+    lockstep_s: tuple[float, float] = (1.0, 4.0),
+    warmup_s: float = 5.0,
+    sample_s: float = 1.0,
+) -> dict:
+    """The lockstep figures (runs of ``lockstep_s`` [s]) and the realtime ones."""
     domain = random.SystemRandom().randrange(1, 200)
-    return {**lockstep(domain), **realtime(domain, realtime_s)}
+    return {
+        **lockstep(domain, *lockstep_s),
+        **realtime(domain, realtime_s, warmup_s, sample_s),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -238,17 +251,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--realtime-s", type=float, default=20.0, help="realtime run length [s]")
     ap.add_argument("--rss-minutes", type=float, default=None, help="realtime run of N minutes")
     ap.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
+    ap.add_argument("--smoke", action="store_true", help="a short run that only checks the code")
     args = ap.parse_args(argv)
     seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
-    if not seconds > 6.0:
+    kwargs: dict[str, Any] = {}
+    if args.smoke:
+        kwargs = dict(SMOKE)
+        seconds = kwargs.pop("realtime_s")
+    elif not seconds > 6.0:  # the RSS growth is measured after a 5 s warm-up
         print("bench_graph: the realtime run must be longer than 6 s", file=sys.stderr)
         return 2
     try:
         if args.realtime_only:
             domain = random.SystemRandom().randrange(1, 200)
-            figures = realtime(domain, seconds)
+            kwargs.pop("lockstep_s", None)
+            figures = realtime(domain, seconds, **kwargs)
         else:
-            figures = run(seconds)
+            figures = run(seconds, **kwargs)
     except RuntimeError as exc:
         print(f"bench_graph: {exc}", file=sys.stderr)
         return 1

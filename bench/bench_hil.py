@@ -11,6 +11,8 @@ private ROS domain (the stepped target, as the runner uses it) and prints:
 - the host's load average beside them (a loaded host slows every figure).
 
     python bench/bench_hil.py [--scenario params/scenarios/sim2.yaml] [--short 0.5] [--long 3]
+
+``--smoke`` makes the runs 0.1 s and 0.3 s of sim (checks the bench works).
 """
 
 from __future__ import annotations
@@ -60,7 +62,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default=str(ROOT / "params" / "scenarios" / "sim2.yaml"))
     parser.add_argument("--short", type=float, default=0.5, help="short run [s of sim time]")
     parser.add_argument("--long", type=float, default=3.0, help="long run [s of sim time]")
+    parser.add_argument("--smoke", action="store_true", help="short runs that only check the code")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.short, args.long = 0.1, 0.3
+    if not 0.0 < args.short < args.long:
+        print("bench_hil: need 0 < --short < --long", file=sys.stderr)
+        return 2
     env = dict(os.environ)
     env.update(
         ROS_DOMAIN_ID=str(random.SystemRandom().randrange(1, 200)),

@@ -6,7 +6,7 @@ runs -- cut to ``--end-time`` simulated seconds, and divides the steps by the wa
 (the bag is written to a temporary folder and deleted). ``--profile`` prints a cProfile
 excerpt of one law instead.
 
-    python bench/bench_offline.py [--end-time 2.0] [--repeats 2] [--profile vsc]
+    python bench/bench_offline.py [--end-time 2.0] [--repeats 2] [--profile vsc] [--smoke]
 """
 
 from __future__ import annotations
@@ -27,6 +27,9 @@ from jem_controller.runner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "params" / "scenarios"
 LAW_SCENARIO = {"rmc": "sim1.yaml", "vsc": "sim2.yaml", "mcc": "sim4.yaml"}
+# ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``): every code
+# path in well under a second; the figures mean nothing.
+SMOKE = {"end_time_s": 0.05, "repeats": 1}
 
 
 def _prepare(law: str, end_time_s: float):
@@ -86,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--end-time", type=float, default=2.0, help="simulated seconds per law")
     ap.add_argument("--repeats", type=int, default=2, help="runs per law, the best counts")
     ap.add_argument("--profile", choices=sorted(LAW_SCENARIO), help="print a profile of one law")
+    ap.add_argument("--smoke", action="store_true", help="a short run that only checks the code")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.end_time, args.repeats = SMOKE["end_time_s"], SMOKE["repeats"]
     if not args.end_time > 0.0:
         print("bench_offline: --end-time must be > 0", file=sys.stderr)
         return 2

@@ -1,12 +1,15 @@
 """Plant throughput: RK4 steps per second of the flexible-joint plant.
 
-Run: ``python bench/bench_plant.py`` (prints the figures), or import and call
-``run()`` (returns them as a dict). A scenario is 40 000 steps (40 s at 1 ms).
+Run: ``python bench/bench_plant.py [--steps 4000] [--repeats 5] [--smoke]`` (prints the
+figures), or import and call ``run()`` (returns them as a dict). A scenario is 40 000
+steps (40 s at 1 ms).
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -15,6 +18,9 @@ import pinocchio as pin
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 from jem_dynamics_sim.model import Q0, load_model
 from jem_dynamics_sim.sensors import Sensors
+
+# ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
+SMOKE = {"n_steps": 100, "repeats": 1}
 
 
 def _rate(fn, n: int, repeats: int) -> float:
@@ -58,14 +64,25 @@ def run(n_steps: int = 4000, repeats: int = 5) -> dict:
     return results
 
 
-def main() -> None:
-    r = run()
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=4000, help="plant steps per timed run")
+    ap.add_argument("--repeats", type=int, default=5, help="timed runs, the median counts")
+    ap.add_argument("--smoke", action="store_true", help="a short run that only checks the code")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.steps, args.repeats = SMOKE["n_steps"], SMOKE["repeats"]
+    if args.steps < 1 or args.repeats < 1:
+        print("bench_plant: --steps and --repeats must be >= 1", file=sys.stderr)
+        return 2
+    r = run(args.steps, args.repeats)
     print(f"plant steps/s (RK4, 1 sub-step):  {r['steps_per_s_substeps1']:10.0f}")
     print(f"plant steps/s (RK4, 2 sub-steps): {r['steps_per_s_substeps2']:10.0f}")
     print(f"plant step + sensors per s:       {r['steps_with_sensors_per_s']:10.0f}")
     print(f"pinocchio aba calls/s:            {r['aba_calls_per_s']:10.0f}")
     print(f"40 s scenario, plant only:        {r['scenario_40s_estimate_s']:10.2f} s")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

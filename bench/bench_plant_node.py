@@ -1,7 +1,7 @@
 """Plant node throughput over ROS: lockstep steps per second, realtime cycle health.
 
-Run: ``python bench/bench_plant_node.py`` (prints the figures), or import and
-call ``run()`` (returns them as a dict). Starts ``jem_plant`` as a process in a
+Run: ``python bench/bench_plant_node.py [--seconds 5] [--smoke]`` (prints the figures),
+or import and call ``run()`` (returns them as a dict). Starts ``jem_plant`` as a process in a
 private ROS domain and answers its states from an in-process fake controller
 that sends zero torque, so the figure is the plant node plus one minimal peer
 (the real controller's own step time comes on top). Lockstep gives the states
@@ -11,6 +11,7 @@ per second; realtime reports the diagnostics counters of a short run
 
 from __future__ import annotations
 
+import argparse
 import os
 import random
 import signal
@@ -32,6 +33,8 @@ from jem_msgs_py.topics import ACTIVE_JOINT_NAMES
 
 PLANT = str(Path(sys.executable).parent / "jem_plant")
 ZERO = [0.0] * 9
+# ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
+SMOKE = {"seconds": 1.0}
 
 
 def _session(domain: int, params: list[str], seconds: float) -> dict:
@@ -91,13 +94,22 @@ def run(seconds: float = 5.0) -> dict:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0, help="answering time per mode [s]")
+    ap.add_argument("--smoke", action="store_true", help="a short run that only checks the code")
+    args = ap.parse_args(argv)
+    seconds = SMOKE["seconds"] if args.smoke else args.seconds
+    if not seconds > 0.0:
+        print("bench_plant_node: --seconds must be > 0", file=sys.stderr)
+        return 2
     print(f"plant node over ROS ({os.cpu_count()} CPUs; load {os.getloadavg()[0]:.1f}):")
-    for key, value in run().items():
+    for key, value in run(seconds).items():
         print(
             f"  {key:32s} {value:10.1f}" if isinstance(value, float) else f"  {key:32s} {value:10d}"
         )
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -4,10 +4,17 @@ Figures are measured in one run on one machine, so ratios between them are
 meaningful; absolute numbers depend on the machine and its load (printed too).
 The issue's figures are gathered under ``figures`` at the top of the file, next to
 their ``targets``; every bench's own output follows under its name.
+
+    python bench/run_all.py [--out bench/results.json] [--smoke]
+
+``--smoke`` runs every bench with its ``SMOKE`` arguments (a few seconds each, the
+ROS ones a second or two of sim): it checks the benches work, its figures mean
+nothing, so write them elsewhere than the committed results (``--out``).
 """
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import json
 import os
@@ -67,19 +74,25 @@ def _load(name: str):
     return module
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=HERE / "results.json", help="JSON written here")
+    ap.add_argument("--smoke", action="store_true", help="short runs that only check the code")
+    args = ap.parse_args(argv)
     results: dict[str, object] = {
         "machine": {
             "python": platform.python_version(),
             "cpu_count": os.cpu_count(),
             "load_average_1m": os.getloadavg()[0],
-        }
+        },
+        "smoke": args.smoke,
     }
     failed = []
     for name in BENCHES:
         print(f"== {name}", flush=True)
         try:
-            results[name] = _load(name).run()
+            module = _load(name)
+            results[name] = module.run(**(module.SMOKE if args.smoke else {}))
         except Exception as exc:  # report and go on: one broken bench must not hide the others
             failed.append(name)
             results[name] = {"error": f"{type(exc).__name__}: {exc}"}
@@ -92,8 +105,11 @@ def main() -> int:
     results["machine"]["load_average_1m_end"] = os.getloadavg()[0]
     print("== figures (targets in docs/performance.md)")
     print(json.dumps(figures, indent=2))
-    (HERE / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {HERE / 'results.json'}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    if failed:
+        print(f"run_all: failed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
 
 

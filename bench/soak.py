@@ -23,7 +23,10 @@ The controller runs a slow path with a soft tuning: on a loaded host its answers
 lag the realtime plant, and the shipped gains diverge with tens of ms of loop
 delay (docs/reliability.md); the soak measures the software, not the tuning.
 
-    python bench/soak.py [--minutes 10] [--sample-s 5] [--json soak.json]
+    python bench/soak.py [--minutes 10] [--sample-s 5] [--json soak.json] [--smoke]
+
+``--smoke``: 2 s of realtime, sampled every 0.25 s without warm-up (checks the soak
+works; its figures mean nothing).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from bench_graph import BIN, PLANT_TOPICS, _bag_figures, _env, run_realtime_node
 from jem_msgs_py.bag import BagReader
 
 NODES = ("jem_recorder", "jem_controller", "jem_plant")  # start order: subscribers first
+SMOKE = {"minutes": 2.0 / 60.0, "sample_s": 0.25, "warmup_s": 0.0}  # what --smoke sets
 # Soft task gains and D_mc 1 (the shipped D_mc of 1000 N m s/rad on j6 is the
 # delay-sensitive term) with the paper's G_M: offline, G_M = 50 lets the j3 mode grow
 # by ~2.6x per 10 s until the run diverges at ~135 s; with 5000 the deflections stay
@@ -180,7 +184,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup-s", type=float, default=20.0, help="excluded from growth [s]")
     ap.add_argument("--max-growth-mb", type=float, default=10.0, help="per node [MB]")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    ap.add_argument("--smoke", action="store_true", help="a 2 s run that only checks the code")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.minutes, args.sample_s, args.warmup_s = (
+            SMOKE["minutes"],
+            SMOKE["sample_s"],
+            SMOKE["warmup_s"],
+        )
     if args.minutes <= 0 or args.sample_s <= 0:
         print("soak: --minutes and --sample-s must be positive", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 
     python docs/scripts/param_tables.py          # rewrite the tables in place
     python docs/scripts/param_tables.py --check  # exit 1 if the file is out of date
+    python docs/scripts/param_tables.py --doc F  # the same for another copy of the file
 
 Each table sits between ``<!-- BEGIN params NODE -->`` and
 ``<!-- END params NODE -->``; everything else in the file is left as written.
@@ -51,15 +52,18 @@ def render(text: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="only check, do not write")
+    parser.add_argument("--doc", type=Path, default=DOC, help="the file (default: interfaces.md)")
     args = parser.parse_args(argv)
-    old = DOC.read_text()
+    old = args.doc.read_text()
     new = render(old)
     if args.check:
         if new != old:
-            print(f"{DOC.name}: parameter tables are out of date; run {Path(__file__).name}")
+            print(f"{args.doc.name}: parameter tables are out of date; run {Path(__file__).name}")
             return 1
         return 0
-    DOC.write_text(new)
+    if new != old:
+        args.doc.write_text(new)
+        print(f"{args.doc.name}: parameter tables regenerated")
     return 0
 
 

@@ -1,11 +1,13 @@
 """Regenerate docs/results.md's numbers and figures: the paper's Sims 1-4 and sim4_auto.
 
     python docs/scripts/reproduce.py [--graph] [--bags bags] [--figures docs/figures]
+        [--end-time S]
 
 Runs every scenario with ``jem_sim run`` (offline by default, bitwise equal to the
 ROS graph; ``--graph`` runs them as ROS processes), draws the equivalents of the
 paper's Figs. 4 and 5 with ``jem_plot``, and prints the results table in Markdown,
 with the times where det A changes sign (read from each bag's status).
+``--end-time`` cuts every run short (a smoke run: write the bags and figures elsewhere).
 """
 
 from __future__ import annotations
@@ -50,17 +52,25 @@ def det_a_sign_changes(bag: Path) -> list[float]:
     return [round(float(t_arr[i + 1] - t_arr[0]), 3) for i in flips]
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--graph", action="store_true", help="run through the ROS graph")
     parser.add_argument("--bags", type=Path, default=ROOT / "bags")
     parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
-    args = parser.parse_args()
+    parser.add_argument(
+        "--end-time", type=float, default=None, help="stop every run at S [s] (default: 40)"
+    )
+    args = parser.parse_args(argv)
+    if args.end_time is not None and not args.end_time > 0.0:
+        print("reproduce: --end-time must be > 0", file=sys.stderr)
+        return 2
     rows = []
     for name in SCENARIOS:
         out = args.bags / name
         cmd = [_bin("jem_sim"), "run", str(ROOT / "params" / "scenarios" / f"{name}.yaml")]
         cmd += ["--out", str(out), "--quiet"] + ([] if args.graph else ["--offline"])
+        if args.end_time is not None:
+            cmd += ["--end-time", f"{args.end_time:g}"]
         rc = subprocess.run(cmd, check=False).returncode
         if rc not in (0, 3):  # 3: a detected divergence, an outcome like any other
             print(f"reproduce: {name}: jem_sim exited {rc}", file=sys.stderr)

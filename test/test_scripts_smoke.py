@@ -1,0 +1,180 @@
+"""Smoke runs of every bench and study script: a refactor must not break them unnoticed.
+
+Each script runs as a subprocess in its short mode (``--smoke`` or a short duration) and
+writes only into the test's tmp dir (never ``bench/results.json`` or ``docs/figures``).
+The checks are that it exits 0 and produced its output; the figures of a smoke run mean
+nothing, so no timing is asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from helpers import REPO_ROOT, ros_env
+
+BENCH = REPO_ROOT / "bench"
+STUDY = REPO_ROOT / "docs" / "scripts"
+NUMBER = r"-?\d+(\.\d+)?"
+
+
+def _run(
+    script: Path, *args: str, env: dict[str, str] | None = None, timeout: float = 120.0
+) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(
+        [sys.executable, str(script), *args],
+        env=env,
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+    print(proc.stdout)  # the figures, for `pytest -s`
+    assert proc.returncode == 0, f"{script.name} exited {proc.returncode}:\n{proc.stderr[-2000:]}"
+    return proc
+
+
+@pytest.mark.parametrize(
+    "name,figure",
+    [
+        ("bench_offline", rf"^vsc: +{NUMBER} steps/s \(51 steps\)$"),
+        ("bench_plant", rf"^plant steps/s \(RK4, 1 sub-step\): +{NUMBER}$"),
+        ("bench_controller", rf"^mcc +median +{NUMBER} us +p95 +{NUMBER} us +\(20 steps\)$"),
+        ("bench_bag", rf"^write_msgs_per_s +{NUMBER}$"),
+    ],
+    ids=lambda v: v if v.startswith("bench_") else "",
+)
+def test_offline_bench_smoke(name: str, figure: str) -> None:
+    out = _run(BENCH / f"{name}.py", "--smoke").stdout
+    assert re.search(figure, out, re.M), out
+
+
+@pytest.mark.ros
+def test_run_all_smoke_writes_every_figure(tmp_path: Path, ros_domain: int) -> None:
+    """``make bench`` end to end: every bench loads and runs, every figure is filled."""
+    committed = BENCH / "results.json"  # the real run's figures (git-ignored), if any
+    before = committed.read_bytes() if committed.exists() else None
+    out = tmp_path / "results.json"
+    _run(BENCH / "run_all.py", "--smoke", "--out", str(out), env=ros_env(ros_domain))
+    results = json.loads(out.read_text())
+    assert results["smoke"] is True
+    errors = {k: v["error"] for k, v in results.items() if isinstance(v, dict) and "error" in v}
+    assert not errors
+    assert set(results["figures"]) == set(results["targets"]) | {
+        "realtime_jitter_max_us",
+        "recorder_msgs_per_s",
+    }
+    assert all(v is not None for v in results["figures"].values()), results["figures"]
+    assert results["bench_graph"]["bag_loss"] == 0  # the recorder keeps up even in 2 s
+    assert (committed.read_bytes() if committed.exists() else None) == before
+
+
+@pytest.mark.ros
+def test_bench_plant_node_smoke(ros_domain: int) -> None:
+    out = _run(BENCH / "bench_plant_node.py", "--smoke", env=ros_env(ros_domain)).stdout
+    assert re.search(rf"^  lockstep_steps_per_s +{NUMBER}$", out, re.M), out
+    assert re.search(r"^  realtime_steps +[1-9]\d*$", out, re.M), out
+
+
+def test_bench_graph_cli_smoke_arguments(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    """``bench_graph.py --smoke`` hands SMOKE to the runs (run_all's smoke run covers the
+    runs themselves) and passes the argument checks a 2 s realtime run would fail."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    import bench_graph
+
+    calls: list[tuple[str, tuple, dict]] = []
+    monkeypatch.setattr(bench_graph, "run", lambda *a, **k: calls.append(("run", a, k)) or {})
+    monkeypatch.setattr(
+        bench_graph, "realtime", lambda *a, **k: calls.append(("realtime", a, k)) or {"x": 1}
+    )
+    assert bench_graph.main(["--smoke"]) == 0
+    assert bench_graph.main(["--smoke", "--realtime-only"]) == 0
+    assert bench_graph.main(["--realtime-s", "2"]) == 2  # without --smoke: too short
+    smoke = dict(bench_graph.SMOKE)
+    seconds = smoke.pop("realtime_s")
+    assert calls[0] == ("run", (seconds,), smoke)
+    smoke.pop("lockstep_s")
+    assert calls[1][0] == "realtime" and calls[1][1][1:] == (seconds,) and calls[1][2] == smoke
+    assert re.search(r"^x +1$", capsys.readouterr().out, re.M)
+
+
+@pytest.mark.ros
+def test_soak_smoke(tmp_path: Path, ros_domain: int) -> None:
+    out = tmp_path / "soak.json"
+    _run(BENCH / "soak.py", "--smoke", "--json", str(out), env=ros_env(ros_domain))
+    fig = json.loads(out.read_text())
+    assert fig["problems"] == [] and fig["states_published"] > 0
+    assert set(fig["memory"]) == {"jem_recorder", "jem_controller", "jem_plant"}
+
+
+@pytest.mark.ros
+def test_bench_hil_smoke(ros_domain: int) -> None:
+    out = _run(BENCH / "bench_hil.py", "--smoke", env=ros_env(ros_domain)).stdout
+    assert re.search(rf"^stepped HIL loop: {NUMBER} steps/s \(101 steps", out, re.M), out
+    assert "bridge latency" in out
+
+
+def test_reproduce_smoke(tmp_path: Path) -> None:
+    figures = tmp_path / "figures"
+    out = _run(
+        STUDY / "reproduce.py",
+        "--end-time",
+        "0.05",
+        "--bags",
+        str(tmp_path / "bags"),
+        "--figures",
+        str(figures),
+    ).stdout
+    assert sorted(p.name for p in figures.iterdir()) == [
+        "fig4_sim1_vs_sim2.png",
+        "fig5_sim3_vs_sim4.png",
+        "fig5_sim3_vs_sim4_auto.png",
+    ]
+    for name in ("sim1", "sim2", "sim3", "sim4", "sim4_auto"):
+        assert re.search(rf"^\| {name} \| \w+ \| completes \|", out, re.M), out
+
+
+def test_singularity_study_smoke(tmp_path: Path) -> None:
+    fig = tmp_path / "study.png"
+    args = ["--end-time", "0.05", "--sample-every", "10", "--sims", "2,4", "--quiet"]
+    out = _run(STUDY / "singularity_study.py", *args, "--figure", str(fig)).stdout
+    assert fig.stat().st_size > 0
+    assert "Sim 4 (mcc, 3 m): measures" in out
+    assert re.search(rf"^vib_growth +{NUMBER}e[+-]\d+", out, re.M), out
+
+
+def test_measure_study_smoke(tmp_path: Path) -> None:
+    csv_dir, fig = tmp_path / "csv", tmp_path / "measures.png"
+    args = ["--t-end", "0.05", "--sims", "sim2", "sim4", "--csv", str(csv_dir), "--plot", str(fig)]
+    out = _run(STUDY / "measure_study.py", *args).stdout
+    assert re.search(r"^== sim2: completed", out, re.M) and "== sim4: completed" in out, out
+    assert fig.stat().st_size > 0
+    rows = (csv_dir / "sim4.csv").read_text().splitlines()
+    assert rows[0].startswith("t,mode,") and len(rows) == 1 + 6  # header, t = 0..0.05 s
+
+
+def test_param_tables_regenerates_a_copy(tmp_path: Path) -> None:
+    doc = tmp_path / "interfaces.md"
+    current = (REPO_ROOT / "docs" / "interfaces.md").read_text()
+    stale = re.sub(
+        r"(<!-- BEGIN params jem_plant -->\n).*?(\n<!-- END params jem_plant -->)",
+        r"\1| stale |\2",
+        current,
+        flags=re.S,
+    )
+    assert stale != current
+    doc.write_text(stale)
+    check = subprocess.run(
+        [sys.executable, str(STUDY / "param_tables.py"), "--doc", str(doc), "--check"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert check.returncode == 1 and "out of date" in check.stdout
+    _run(STUDY / "param_tables.py", "--doc", str(doc))
+    assert doc.read_text() == current
