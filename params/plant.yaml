@@ -50,3 +50,7 @@ jem_plant:
     diagnostics_period_s: 1.0
     # minimum interval between two logs of the same kind of rejected effort [s]
     log_throttle_s: 1.0
+    # SCHED_FIFO priority 1..99 of the loop thread (CAP_SYS_NICE or ulimit -r); 0: normal
+    realtime_priority: 0
+    # CPU ids the loop thread may run on, e.g. [1]; [-1]: no change
+    cpu_affinity: [-1]

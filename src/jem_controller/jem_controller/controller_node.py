@@ -69,6 +69,8 @@ from jem_msgs_py.convert import (
     stamp_to_ns,
 )
 from jem_msgs_py.params import declare_parameters, node_main
+from jem_msgs_py.rt_sched import apply as apply_rt_sched
+from jem_msgs_py.rt_sched import settings_from as rt_settings_from
 from jem_msgs_py.take import take_pending
 
 EXIT_DIVERGED = 3
@@ -207,6 +209,7 @@ class ControllerNode:
         self.node = Node(topics.CONTROLLER_NODE, namespace=topics.DEFAULT_NAMESPACE)
         self.values = declare_parameters(self.node, SPECS)
         self.config = build_config(self.values)
+        self.rt = rt_settings_from(self.values)
         self.model = load_model_parameter(self.values["urdf_path"])
         self.log = self.node.get_logger()
         n = self.node
@@ -451,6 +454,7 @@ def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     node = ControllerNode()
+    apply_rt_sched(node.rt, node.log)  # this thread spins and steps (its DDS threads run)
     # Not the experimental EventsExecutor: it crashes at shutdown (docs/running.md).
     executor = SingleThreadedExecutor()
     executor.add_node(node.node)

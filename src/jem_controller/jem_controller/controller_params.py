@@ -25,6 +25,7 @@ from jem_controller.config import (
     SwitchingSpec,
 )
 from jem_msgs_py.params import ParamError, ParamSpec, validate_value
+from jem_msgs_py.rt_sched import RT_SPECS
 
 ANSWER_POLICIES = ("latest", "every")
 _D = ControllerConfig()
@@ -231,6 +232,7 @@ SPECS: tuple[ParamSpec, ...] = (
         "matched subscribers (effort_command one more: the plant); 0: answer at once",
         range=(0, 100),
     ),
+    *RT_SPECS,  # for the thread that spins the node and runs the control step
 )
 
 SPEC_BY_NAME = {s.name: s for s in SPECS}

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from jem_msgs_py.params import ParamError, ParamSpec
+from jem_msgs_py.rt_sched import RT_SPECS, RtSettings, settings_from
 
 from .dynamics import PlantParams
 from .model import Q0_DEG, ModelError, load_model
@@ -179,6 +180,7 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         "minimum interval between two logs of the same kind of rejected effort [s]",
         range=(0.0, 3600.0),
     ),
+    *RT_SPECS,  # for the thread running the loop (lockstep or realtime)
 )
 
 
@@ -202,6 +204,8 @@ class PlantConfig:
     lockstep_timeout_s: float
     diagnostics_period_s: float
     log_throttle_s: float
+    # Scheduling of the loop thread; the default leaves it unchanged.
+    rt: RtSettings = field(default_factory=RtSettings)
 
 
 def load_model_parameter(urdf_path: str, node: str | None = None) -> Any:
@@ -276,6 +280,7 @@ def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantCo
         lockstep_timeout_s=float(values["lockstep_timeout_s"]),
         diagnostics_period_s=float(values["diagnostics_period_s"]),
         log_throttle_s=float(values["log_throttle_s"]),
+        rt=settings_from(values),
     )
 
 

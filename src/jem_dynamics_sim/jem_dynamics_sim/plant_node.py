@@ -81,6 +81,7 @@ from jem_msgs_py.params import (
     declare_parameters,
     node_main,
 )
+from jem_msgs_py.rt_sched import apply as apply_rt_sched
 from jem_msgs_py.take import take_pending
 
 from .brakes import BrakedArm
@@ -452,6 +453,8 @@ def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     """Body of ``jem_plant`` under :func:`jem_msgs_py.params.node_main`."""
     node = PlantNode()
     try:
+        # This thread runs the loop in both modes (after the node's DDS threads started).
+        apply_rt_sched(node.cfg.rt, node.get_logger())
         if node.cfg.mode == "realtime":
             return node.run_realtime()
         executor = _make_executor(node)
