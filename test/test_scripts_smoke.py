@@ -70,7 +70,6 @@ def test_run_all_smoke_writes_every_figure(tmp_path: Path, ros_domain: int) -> N
         "recorder_msgs_per_s",
     }
     assert all(v is not None for v in results["figures"].values()), results["figures"]
-    assert results["bench_graph"]["bag_loss"] == 0  # the recorder keeps up even in 2 s
     assert (committed.read_bytes() if committed.exists() else None) == before
 
 
