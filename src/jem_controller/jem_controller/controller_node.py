@@ -454,7 +454,7 @@ def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     node = ControllerNode()
-    apply_rt_sched(node.rt, node.log)  # this thread spins and steps (its DDS threads run)
+    apply_rt_sched(node.rt, node.log)  # this thread spins and steps; DDS threads stay normal
     # Not the experimental EventsExecutor: it crashes at shutdown (docs/running.md).
     executor = SingleThreadedExecutor()
     executor.add_node(node.node)
