@@ -217,6 +217,9 @@ class Recorder:
                 chunk_size=params["chunk_size"],
                 flush_period_s=params["flush_period_s"],
                 compression=params["compression"],
+                # The compiled backend stores publish time = log time; "receive" keeps
+                # the publisher's source time as the publish time.
+                backend="python" if params["time_source"] == "receive" else "auto",
             )
         except BagError as exc:
             raise ParamError(f"parameter 'output': {exc}") from None

@@ -18,6 +18,12 @@ least every ``flush_period_s`` (wall clock) and whenever it reaches
 readable; :mod:`.reindex` restores the summary and ``metadata.yaml``.
 
 Payloads are written as given: CDR bytes received from rmw stay untouched.
+
+Backends (``backend``): ``"foxglove"``, foxglove-sdk's compiled writer (~1 us per
+message, :mod:`.foxglove_backend`), or ``"python"``, the ``mcap`` package (~40 us,
+:mod:`.python_backend`), which alone stores a publish time other than the log time and
+our own ``library`` in the header. ``"auto"`` (the default) takes foxglove when it is
+installed. Both write the layout above; a file written by either reads the same.
 """
 
 from __future__ import annotations
@@ -28,11 +34,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
-
+from jem_msgs_py.bag import foxglove_backend, schemas
 from jem_msgs_py.bag import metadata as md
-from jem_msgs_py.bag import schemas
 from jem_msgs_py.bag.errors import BagError
+from jem_msgs_py.bag.python_backend import PythonBackend
 
 _SERIALIZE: Any = None
 
@@ -49,9 +54,10 @@ def _serializer() -> Any:
 
 
 PROFILE = "ros2"
-LIBRARY = "jem_msgs_py.bag 0.1.0 (rosbag2-compatible, mcap python)"
+LIBRARY = "jem_msgs_py.bag 0.1.0 (rosbag2-compatible, mcap python)"  # python backend only
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # [bytes] uncompressed, as rosbag2's default
 DEFAULT_FLUSH_PERIOD_S = 0.25  # [s] wall clock: at most this much is lost on SIGKILL
+BACKENDS = ("auto", "foxglove", "python")
 
 
 def mcap_file_name(name: str) -> str:
@@ -92,11 +98,16 @@ class BagWriter:
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         flush_period_s: float = DEFAULT_FLUSH_PERIOD_S,
         compression: str = "zstd",
+        backend: str = "auto",
     ) -> None:
         if not name or "/" in name or name in (".", ".."):
             raise BagError(f"bag name {name!r} is not a plain folder name")
         if compression not in ("zstd", "none"):
             raise BagError(f"compression {compression!r} is not 'zstd' or 'none'")
+        if backend not in BACKENDS:
+            raise BagError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
+        if backend == "auto":
+            backend = "foxglove" if foxglove_backend.available() else "python"
         self.name = name
         self.bag_dir = resolve_bag_dir(Path(path), name)
         self.mcap_path = self.bag_dir / mcap_file_name(name)
@@ -104,25 +115,35 @@ class BagWriter:
         existing = [self.mcap_path, self.metadata_path]
         if not overwrite and any(p.exists() for p in existing):
             raise BagError(f"{self.bag_dir}: a bag exists already (choose another name)")
+        self._file: Any = None
         try:
             self.bag_dir.mkdir(parents=True, exist_ok=True)
             if overwrite and self.metadata_path.exists():
                 self.metadata_path.unlink()
-            self._file = open(self.mcap_path, "wb")  # noqa: SIM115 (closed in close())
+            if backend == "foxglove":
+                self._backend: Any = foxglove_backend.FoxgloveBackend(
+                    self.mcap_path, profile=PROFILE, chunk_size=chunk_size, compression=compression
+                )
+            else:
+                self._file = open(self.mcap_path, "wb")  # noqa: SIM115 (closed in close())
+                self._backend = PythonBackend(
+                    self._file,
+                    profile=PROFILE,
+                    library=LIBRARY,
+                    chunk_size=chunk_size,
+                    compression=compression,
+                )
         except OSError as exc:
-            raise BagError(f"{self.bag_dir}: cannot create the bag: {exc.strerror}") from None
-        self._mcap = Writer(
-            self._file,
-            chunk_size=chunk_size,
-            compression=CompressionType.ZSTD if compression == "zstd" else CompressionType.NONE,
-        )
-        self._mcap.start(profile=PROFILE, library=LIBRARY)
+            raise BagError(f"{self.bag_dir}: cannot create the bag: {_reason(exc)}") from None
+        except RuntimeError as exc:  # the SDK's own errors (foxglove.FoxgloveError)
+            raise BagError(f"{self.bag_dir}: cannot create the bag: {exc}") from None
+        self.backend: str = self._backend.name
         self._flush_period_s = float(flush_period_s)
         self._last_flush = time.monotonic()
-        self._schema_ids: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
+        self._channels: dict[str, Any] = {}
         self._topics: dict[str, md.TopicInfo] = {}
         self._sequence: dict[str, int] = {}
+        self._first_written: list[str] = []  # topics in the order of their first message
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._closed = False
@@ -158,19 +179,12 @@ class BagWriter:
             type_hash = type_hash or schemas.type_hash(msg_type)
         except schemas.SchemaError as exc:
             raise BagError(f"topic {topic}: {exc}") from None
-        if msg_type not in self._schema_ids:
-            self._schema_ids[msg_type] = self._mcap.register_schema(
-                name=msg_type, encoding=schemas.SCHEMA_ENCODING, data=definition.encode()
-            )
         offers = _offers(qos_profile)
-        self._channels[topic] = self._mcap.register_channel(
-            topic=topic,
-            message_encoding=md.SERIALIZATION_FORMAT,
-            schema_id=self._schema_ids[msg_type],
-            metadata={
-                "offered_qos_profiles": md.qos_list_to_yaml(offers),
-                "topic_type_hash": type_hash,
-            },
+        self._channels[topic] = self._backend.add_channel(
+            topic,
+            msg_type,
+            definition.encode(),
+            {"offered_qos_profiles": md.qos_list_to_yaml(offers), "topic_type_hash": type_hash},
         )
         self._topics[topic] = md.TopicInfo(
             name=topic, type=msg_type, offered_qos_profiles=offers, type_description_hash=type_hash
@@ -189,7 +203,10 @@ class BagWriter:
         log_time_ns: int,
         publish_time_ns: int | None = None,
     ) -> None:
-        """Append one serialised message; ``publish_time_ns`` defaults to ``log_time_ns``."""
+        """Append one serialised message; ``publish_time_ns`` defaults to ``log_time_ns``.
+
+        A publish time other than the log time needs ``backend="python"``.
+        """
         if self._closed:
             raise BagError(f"{self.mcap_path}: write after close")
         channel = self._channels.get(topic)
@@ -198,18 +215,27 @@ class BagWriter:
         log_time_ns = int(log_time_ns)
         if log_time_ns < 0:
             raise BagError(f"topic {topic}: negative log time {log_time_ns} ns")
+        publish_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        if publish_ns != log_time_ns and not self._backend.keeps_publish_time:
+            raise BagError(
+                f"topic {topic}: the {self.backend} backend writes publish time = log time; "
+                "open the bag with backend='python'"
+            )
         self._sequence[topic] += 1
         try:
-            self._mcap.add_message(
-                channel_id=channel,
-                log_time=log_time_ns,
-                data=bytes(cdr_bytes),
-                publish_time=log_time_ns if publish_time_ns is None else int(publish_time_ns),
-                sequence=self._sequence[topic] & 0xFFFFFFFF,
+            self._backend.write(
+                channel,
+                bytes(cdr_bytes),
+                log_time_ns,
+                publish_ns,
+                self._sequence[topic] & 0xFFFFFFFF,
             )
         except OSError as exc:
             raise BagError(f"{self.mcap_path}: write failed: {exc.strerror}") from None
-        self._topics[topic].message_count += 1
+        info = self._topics[topic]
+        info.message_count += 1
+        if info.message_count == 1:
+            self._first_written.append(topic)
         if self._start_ns is None or log_time_ns < self._start_ns:
             self._start_ns = log_time_ns
         if self._end_ns is None or log_time_ns > self._end_ns:
@@ -224,9 +250,9 @@ class BagWriter:
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (survives a process kill)."""
         try:
-            self._mcap.flush()
-        except OSError as exc:
-            raise BagError(f"{self.mcap_path}: flush failed: {exc.strerror}") from None
+            self._backend.flush()
+        except (OSError, RuntimeError) as exc:
+            raise BagError(f"{self.mcap_path}: flush failed: {_reason(exc)}") from None
         self._last_flush = time.monotonic()
 
     # -- summary ------------------------------------------------------------------------------
@@ -236,13 +262,17 @@ class BagWriter:
         return sum(t.message_count for t in self._topics.values())
 
     def topics(self) -> dict[str, md.TopicInfo]:
-        return dict(self._topics)
+        """Topic -> info, in the order of the file's channel ids (what a reader lists)."""
+        if not self._backend.channels_on_first_message:
+            return dict(self._topics)
+        order = self._first_written + [t for t in self._topics if not self._topics[t].message_count]
+        return {t: self._topics[t] for t in order}
 
     def metadata(self) -> dict[str, Any]:
         """The bag metadata as it stands (the map under ``rosbag2_bagfile_information``)."""
         return md.bag_metadata(
             self.mcap_path.name,
-            self._topics.values(),
+            self.topics().values(),
             self._start_ns or 0,
             self._end_ns or 0,
         )
@@ -253,23 +283,40 @@ class BagWriter:
             return
         self._closed = True
         info = self.metadata()
+        empty = {name for name, topic in self._topics.items() if topic.message_count == 0}
         try:
-            self._mcap.add_metadata(
-                md.METADATA_RECORD, {"serialized_metadata": md.dump_serialized_metadata(info)}
+            self._backend.finish(
+                md.METADATA_RECORD,
+                {"serialized_metadata": md.dump_serialized_metadata(info)},
+                empty,
             )
-            self._mcap.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+            if self._file is not None:
+                self._file.flush()
+                os.fsync(self._file.fileno())
+                self._file.close()
+            else:
+                _fsync_path(self.mcap_path)
             write_metadata_file(self.metadata_path, info)
-        except OSError as exc:
-            raise BagError(f"{self.mcap_path}: closing failed: {exc.strerror}") from None
+        except (OSError, RuntimeError, ValueError) as exc:
+            raise BagError(f"{self.mcap_path}: closing failed: {_reason(exc)}") from None
 
     def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _reason(exc: BaseException) -> str:
+    return getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+
+
+def _fsync_path(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def write_metadata_file(path: Path, info: dict[str, Any]) -> None:
