@@ -77,7 +77,10 @@ def _check_finite(values: np.ndarray, field: str, names: Sequence[str]) -> None:
 def _field(
     msg: JointState, field: str, names: Sequence[str], allow_missing: bool
 ) -> np.ndarray | None:
-    raw = getattr(msg, field)
+    return _values(getattr(msg, field), field, names, allow_missing)
+
+
+def _values(raw: Any, field: str, names: Sequence[str], allow_missing: bool) -> np.ndarray | None:
     values = np.asarray(raw, dtype=np.float64)
     if values.size == 0:
         if allow_missing:
@@ -197,7 +200,24 @@ def effort_array(
         ConversionError: ``reason`` one of names, count, missing, nan, inf, limit.
     """
     _check_names(msg, names)
-    effort = _field(msg, "effort", names, allow_missing=False)
+    return effort_values(msg.effort, names, limit)
+
+
+def effort_values(
+    values: Any,
+    names: Sequence[str] = ACTIVE_JOINT_NAMES,
+    limit: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`effort_array` of the values an effort command carries, without the message.
+
+    For a caller that has the torques and no wire in between (the offline runner): the
+    same checks and errors as on the decoded message, on a float64 copy (CDR carries
+    doubles exactly, so the copy is what the plant node would decode).
+
+    Raises:
+        ConversionError: ``reason`` one of count, missing, nan, inf, limit.
+    """
+    effort = _values(np.array(values, dtype=np.float64), "effort", names, allow_missing=False)
     assert effort is not None
     if limit is not None:
         over = np.abs(effort) > np.asarray(limit, dtype=np.float64)

@@ -12,8 +12,11 @@ The loop is the lockstep protocol with the wire cut out: for k = 0, 1, ...
    time; otherwise ``plant.step(tau)`` and go on.
 
 So the joint trajectory of an offline run is bitwise the one of a lockstep ROS
-run of the same scenario. Messages are serialised with ``rclpy.serialization``
-into the same rosbag2 layout, log time = sim time.
+run of the same scenario. The per-step messages are encoded straight from the arrays
+(:class:`jem_controller.runner.step_messages.StepMessages`: the bytes rclpy gives for
+the nodes' messages, padding aside), the rare ones (mode, diagnostics) by
+:func:`jem_msgs_py.cdr.serialize`, and written with the compiled MCAP backend into the
+same rosbag2 layout, log time = sim time, so the file is in log-time order.
 """
 
 from __future__ import annotations
@@ -23,22 +26,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from jem_controller.config import ControllerConfig
-from jem_controller.controller_node import (
-    OutputMessages,
-    diagnostic,
-    mode_name,
-    step_time_s,
-)
+from jem_controller.controller_node import diagnostic, mode_name, step_time_s
 from jem_controller.runner.plant_setup import PlantSetup
 from jem_controller.runner.recording import declare_topics, recorded_topics
 from jem_controller.runner.scenario import Scenario
-from jem_msgs_py import topics
+from jem_controller.runner.step_messages import StepMessages
+from jem_msgs_py import cdr, topics
 from jem_msgs_py.bag import BagWriter
-from jem_msgs_py.convert import ConversionError, fill_joint_state, make_joint_state, ns_to_stamp
+from jem_msgs_py.convert import ConversionError
 
 PROGRESS_EVERY = 500  # steps between progress calls
 
@@ -71,43 +69,21 @@ def run_offline(
 
     def record(topic: str, msg: Any, stamp_ns: int) -> None:
         if topic in recorded:
-            writer.write_message(topic, msg, stamp_ns)
+            writer.write(topic, cdr.serialize(msg), stamp_ns)
 
-    joint_states = topics.resolve(topics.JOINT_STATES)
-    motor_states = topics.resolve(topics.MOTOR_STATES)
+    write = writer.write
+    step_messages = StepMessages(recorded)
     controller: Any = None
     first_ns = 0
     mode = None
     result = OfflineResult(outcome="completed", steps=0)
     tau = setup.initial_tau()
-    # One message of each plant topic, refilled per step as the plant node does (each is
-    # serialised inside ``record`` before the next refill).
-    clock_msg = Clock()
-    motor_msg = make_joint_state(0, topics.JOINT_NAMES)
-    joint_msg = make_joint_state(0, topics.JOINT_NAMES)
-    outputs = OutputMessages()
     try:
         for k in range(setup.n_states):
             stamp_ns = k * setup.dt_ns
             meas = sensors.measure(plant, tau)
-            clock_msg.clock = ns_to_stamp(stamp_ns)
-            record(topics.CLOCK, clock_msg, stamp_ns)
-            fill_joint_state(
-                motor_msg,
-                stamp_ns,
-                meas.motor_position,
-                meas.motor_velocity,
-                meas.joint_effort,
-            )
-            fill_joint_state(
-                joint_msg,
-                stamp_ns,
-                meas.output_position,
-                meas.output_velocity,
-                meas.joint_effort,
-            )
-            record(motor_states, motor_msg, stamp_ns)
-            record(joint_states, joint_msg, stamp_ns)
+            for topic, data in step_messages.plant(stamp_ns, meas):  # as the plant publishes
+                write(topic, data, stamp_ns)
             result.steps += 1
             if controller is None:
                 first_ns = stamp_ns
@@ -116,11 +92,8 @@ def run_offline(
             out = controller.step(
                 t, meas.output_position, meas.output_velocity, meas.motor_position
             )
-            effort_msg = None
-            for topic, msg in outputs(stamp_ns, out):
-                record(topics.resolve(topic), msg, stamp_ns)
-                if topic == topics.EFFORT_COMMAND:
-                    effort_msg = msg
+            for topic, data in step_messages.controller(stamp_ns, out):
+                write(topic, data, stamp_ns)
             if out.mode != mode:
                 mode = out.mode
                 record(topics.resolve(topics.MODE), String(data=mode_name(mode)), stamp_ns)
@@ -132,7 +105,7 @@ def run_offline(
             if k + 1 == setup.n_states:
                 break  # the last state is answered, the plant stops (as the node does)
             try:
-                tau = setup.applied_tau(effort_msg)
+                tau = setup.applied_tau(out.tau)  # what the effort message carries
             except ConversionError as exc:  # the plant node would refuse it and time out
                 result.outcome = "failed"
                 result.message = f"jem_plant would reject the effort at t = {t:.3f} s: {exc}"

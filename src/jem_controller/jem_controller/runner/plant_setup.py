@@ -77,18 +77,19 @@ class PlantSetup:
         """Torque reported with state 0 (nothing commanded yet) [N m]."""
         return np.zeros(9)
 
-    def applied_tau(self, effort_msg: Any) -> np.ndarray:
-        """The effort as the plant node takes it off the wire (``effort_array`` with its limit).
+    def applied_tau(self, effort: np.ndarray) -> np.ndarray:
+        """The commanded effort [N m] (9,) as the plant node takes it off the wire: a float64
+        copy with ``effort_array``'s checks and limit (``effort_values``).
 
         Raises:
             ConversionError: an effort the plant node would refuse (beyond
                 ``torque_limit``); in lockstep the node would wait for a valid one
                 and time out.
         """
-        from jem_msgs_py.convert import effort_array
+        from jem_msgs_py.convert import effort_values
         from jem_msgs_py.topics import ACTIVE_JOINT_NAMES
 
-        return effort_array(effort_msg, ACTIVE_JOINT_NAMES, self.config.plant.torque_limit)
+        return effort_values(effort, ACTIVE_JOINT_NAMES, self.config.plant.torque_limit)
 
     def controller_model(self, controller_section: Mapping[str, Any]) -> Any:
         """The controller's model: its own ``urdf_path``, else the plant's model file."""
