@@ -196,29 +196,31 @@ def test_layout_writes_only_the_numbers(ns: int, p, v, e) -> None:
 
 
 @FUZZ
-@given(stamp_ns, st.lists(doubles, min_size=7 + 7 + 3 + 9 + 5, max_size=7 + 7 + 3 + 9 + 5))
+@given(stamp_ns, st.lists(doubles, min_size=3 + 4 + 3 + 4 + 3 + 9 + 5, max_size=31))
 def test_batch_equals_one_layout_per_message(ns: int, values: list[float]) -> None:
     zero3, quat = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
+    pose = ["header.stamp", "pose.position", "pose.orientation"]
     layouts = [
         cdr.FixedLayout(Clock(), ["clock"]),
-        cdr.FixedLayout(make_pose_stamped(0, "jem_base", zero3, quat), ["header.stamp", "pose"]),
-        cdr.FixedLayout(make_pose_stamped(0, "b", zero3, quat), ["header.stamp", "pose"]),
+        cdr.FixedLayout(make_pose_stamped(0, "jem_base", zero3, quat), pose),
+        cdr.FixedLayout(make_pose_stamped(0, "b", zero3, quat), pose),
         cdr.FixedLayout(Vector3Stamped(), ["header.stamp", "vector"]),
         cdr.FixedLayout(make_joint_state(0, ["j4"] * 9, effort=np.zeros(9)), ["effort"]),
         cdr.FixedLayout(make_status(np.zeros(5)), ["data"]),
     ]
     batch = CdrBatch(layouts)
-    assert batch.values.shape == (len(values),)
-    got = batch.encode(ns, np.array(values))
     it = iter(values)
-    for layout, data in zip(layouts, got, strict=True):
-        args = [
-            ns if s.kind == "time" else [next(it) for _ in range(s.count)] for s in layout.slots
-        ]
+    floats = [
+        [np.array([next(it) for _ in range(s.count)]) for s in lay.float_slots] for lay in layouts
+    ]
+    got = batch.encode(ns, floats)
+    for layout, per_message, data in zip(layouts, floats, got, strict=True):
+        parts = iter(per_message)
+        args = [ns if s.kind == "time" else next(parts) for s in layout.slots]
         assert data == layout.encode(*args)
-    # A second step reuses the buffer: nothing of the first one is left.
-    again = batch.encode(ns + 1, np.zeros(len(values)))
-    assert again[0] == cdr.FixedLayout(Clock(), ["clock"]).encode(ns + 1)
+    # Lists and float32 are converted; the bytes are those of their float64 values.
+    as_lists = [[list(map(float, a)) for a in per_message] for per_message in floats]
+    assert batch.encode(ns, as_lists) == got
 
 
 def test_layout_misuse_is_refused() -> None:
@@ -226,11 +228,17 @@ def test_layout_misuse_is_refused() -> None:
         cdr.FixedLayout(JointState(), ["position"])  # no length to fix
     with pytest.raises(cdr.CdrError, match="not a Time nor consecutive doubles"):
         cdr.FixedLayout(make_status(np.zeros(2)), ["layout"])
-    layout = cdr.FixedLayout(Vector3Stamped(), ["vector"])
+    with pytest.raises(cdr.CdrError, match="message order"):
+        cdr.FixedLayout(Vector3Stamped(), ["vector", "header.stamp"])
+    layout = cdr.FixedLayout(Vector3Stamped(), ["header.stamp", "vector"])
     with pytest.raises(cdr.CdrError, match="2 values for 3"):
-        layout.encode([1.0, 2.0])
+        layout.encode(0, [1.0, 2.0])
+    with pytest.raises(cdr.CdrError, match="more slots"):
+        layout.pack(cdr.pack_stamp(0), [])
+    with pytest.raises(cdr.CdrError, match="fewer slots"):
+        layout.pack(cdr.pack_stamp(0), [np.zeros(3), np.zeros(3)])
     batch = CdrBatch([layout])
-    with pytest.raises(cdr.CdrError, match="values"):
-        batch.encode(0, np.zeros(1))
+    with pytest.raises(cdr.CdrError, match="messages"):
+        batch.encode(0, [])
     with pytest.raises(cdr.CdrError, match="int32"):
-        batch.encode(-1)
+        batch.encode(2**31 * 1_000_000_000, [[np.zeros(3)]])

@@ -23,6 +23,7 @@ message always gives the same bytes (and a bag is reproducible).
 
 from __future__ import annotations
 
+import itertools
 import re
 import struct
 from collections.abc import Sequence
@@ -225,32 +226,97 @@ def _slot(path: str, leaves: Sequence[Leaf]) -> Slot:
     return Slot(path, "float64", offset, count)
 
 
+_STAMP = struct.Struct("<iI")
+_F8 = np.dtype("<f8")
+
+
+def pack_stamp(stamp_ns: int) -> bytes:
+    """The 8 bytes of a ``builtin_interfaces/Time`` of ``stamp_ns`` (int32 s, uint32 ns)."""
+    try:
+        return _STAMP.pack(*divmod(int(stamp_ns), 1_000_000_000))
+    except struct.error:
+        raise CdrError(f"stamp {stamp_ns} ns is out of the int32 seconds range") from None
+
+
+def _doubles(values: Any, slot: Slot) -> bytes:
+    if type(values) is not np.ndarray or values.dtype != _F8:
+        values = np.asarray(values, dtype=_F8)  # a copy only for other types (lists, float32)
+    data = values.tobytes()
+    if len(data) != 8 * slot.count:
+        raise CdrError(f"{slot.path}: {len(data) // 8} values for {slot.count}")
+    return data
+
+
 class FixedLayout:
     """A message type with fixed strings and sequence lengths, and where its numbers sit.
 
     ``FixedLayout(prototype, ["header.stamp", "position", ...])`` encodes ``prototype``
     once (strings, lengths and every value not named stay as in it) and finds each named
     field: a ``builtin_interfaces/Time`` or a run of doubles (a ``float64`` field, array or
-    sequence, or a message of doubles such as ``geometry_msgs/Pose``).
-    :meth:`encode` then writes only those values into a copy of the template.
+    sequence, or a message of doubles such as ``geometry_msgs/Pose``). The template is
+    kept cut at the slots: a message is one ``bytes.join`` of the constant pieces and the
+    slots' bytes (a float64 array's ``tobytes``), nothing else is touched per message.
     """
 
     def __init__(self, prototype: Any, slots: Sequence[str]) -> None:
         self.template, leaves = encode_with_leaves(prototype)
         self.slots = [_slot(path, leaves) for path in slots]
         self.msg_type = type(prototype)
+        order = sorted(self.slots, key=lambda slot: slot.offset)
+        if order != self.slots or any(
+            a.offset + 8 * a.count > b.offset for a, b in itertools.pairwise(order)
+        ):
+            raise CdrError("slots must be named in message order, each field once")
+        pieces, pos = [], 0
+        for slot in self.slots:
+            pieces.append(self.template[pos : slot.offset])
+            pos = slot.offset + 8 * slot.count
+        pieces.append(self.template[pos:])
+        self._head = pieces[0]
+        self._plan = tuple(
+            (slot.kind == "time", slot, tail)
+            for slot, tail in zip(self.slots, pieces[1:], strict=True)
+        )
+
+    @property
+    def float_slots(self) -> list[Slot]:
+        return [slot for slot in self.slots if slot.kind == "float64"]
+
+    def pack(self, stamp: bytes, floats: Sequence[Any]) -> bytes:
+        """Bytes with every time slot ``stamp`` (:func:`pack_stamp`) and the float64 slots
+        ``floats`` in order (float64 arrays are used as they are).
+
+        The per-step path, hence written out (no helper calls): ~1 us for a JointState.
+        """
+        out = [self._head]
+        append = out.append
+        it = iter(floats)
+        try:
+            for is_time, slot, tail in self._plan:
+                if is_time:
+                    append(stamp)
+                else:
+                    values = next(it)
+                    if type(values) is not np.ndarray or values.dtype is not _F8:
+                        values = np.asarray(values, dtype=_F8)  # lists, float32, big endian
+                    data = values.tobytes()
+                    if len(data) != 8 * slot.count:
+                        raise CdrError(f"{slot.path}: {len(data) // 8} values for {slot.count}")
+                    append(data)
+                append(tail)
+        except StopIteration:
+            raise CdrError(f"{len(floats)} float64 values for more slots") from None
+        if next(it, None) is not None:
+            raise CdrError(f"{len(floats)} float64 values for fewer slots")
+        return b"".join(out)
 
     def encode(self, *values: Any) -> bytes:
-        """Bytes with the slots set: an integer ns per time slot, floats per float64 slot."""
+        """Bytes with the slots set: an integer ns per time slot, floats per float64 slot
+        (the convenience path; :meth:`pack` is the per-step one)."""
         if len(values) != len(self.slots):
             raise CdrError(f"{len(values)} values for {len(self.slots)} slots")
         buf = bytearray(self.template)
         for slot, value in zip(self.slots, values, strict=True):
-            if slot.kind == "time":
-                struct.pack_into("<iI", buf, slot.offset, *divmod(int(value), 1_000_000_000))
-            else:
-                data = np.asarray(value, dtype="<f8").ravel()
-                if data.size != slot.count:
-                    raise CdrError(f"{slot.path}: {data.size} values for {slot.count}")
-                buf[slot.offset : slot.offset + 8 * slot.count] = data.tobytes()
+            data = pack_stamp(value) if slot.kind == "time" else _doubles(value, slot)
+            buf[slot.offset : slot.offset + len(data)] = data
         return bytes(buf)

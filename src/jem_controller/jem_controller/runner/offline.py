@@ -71,7 +71,7 @@ def run_offline(
         if topic in recorded:
             writer.write(topic, cdr.serialize(msg), stamp_ns)
 
-    write = writer.write
+    write_many = writer.write_many
     step_messages = StepMessages(recorded)
     controller: Any = None
     first_ns = 0
@@ -82,8 +82,7 @@ def run_offline(
         for k in range(setup.n_states):
             stamp_ns = k * setup.dt_ns
             meas = sensors.measure(plant, tau)
-            for topic, data in step_messages.plant(stamp_ns, meas):  # as the plant publishes
-                write(topic, data, stamp_ns)
+            write_many(step_messages.plant(stamp_ns, meas), stamp_ns)  # as the plant publishes
             result.steps += 1
             if controller is None:
                 first_ns = stamp_ns
@@ -92,8 +91,7 @@ def run_offline(
             out = controller.step(
                 t, meas.output_position, meas.output_velocity, meas.motor_position
             )
-            for topic, data in step_messages.controller(stamp_ns, out):
-                write(topic, data, stamp_ns)
+            write_many(step_messages.controller(stamp_ns, out), stamp_ns)
             if out.mode != mode:
                 mode = out.mode
                 record(topics.resolve(topics.MODE), String(data=mode_name(mode)), stamp_ns)

@@ -4,7 +4,7 @@ controller's arrays.
 Why: filling and serialising the eight rclpy messages of a 1 ms step (clock, motor and
 joint states, effort, two poses, momentum, status) costs ~100 us; their layout never
 changes, so each is a :class:`jem_msgs_py.cdr.FixedLayout` and a step is one
-:class:`jem_msgs_py.cdr_batch.CdrBatch` encode per node (~5 us). The prototypes are made
+:class:`jem_msgs_py.cdr_batch.CdrBatch` encode per node (~4 us). The prototypes are made
 by the constructors the plant node and ``OutputMessages`` use (joint names, frame ids,
 the status layout), and the values are the arrays those messages would carry, so the
 bytes are the ones ``serialize_message`` gives for the node's messages, padding aside
@@ -47,10 +47,8 @@ class _Group:
         self._batch = CdrBatch([FixedLayout(proto, slots) for _, proto, slots, _ in chosen])
 
     def encode(self, stamp_ns: int, source: Any) -> list[tuple[str, bytes]]:
-        arrays = [a for parts in self._parts for a in parts(source)]
-        if arrays:
-            np.concatenate(arrays, out=self._batch.values)
-        return list(zip(self.topics, self._batch.encode(stamp_ns), strict=True))
+        data = self._batch.encode(stamp_ns, [parts(source) for parts in self._parts])
+        return list(zip(self.topics, data, strict=True))
 
 
 class StepMessages:
@@ -98,13 +96,13 @@ class StepMessages:
                 (
                     name(topics.EE_POSE),
                     pose,
-                    ["header.stamp", "pose"],
+                    ["header.stamp", "pose.position", "pose.orientation"],
                     lambda o: (o.ee_position, o.ee_quaternion_xyzw),
                 ),
                 (
                     name(topics.EE_POSE_DESIRED),
                     pose,
-                    ["header.stamp", "pose"],
+                    ["header.stamp", "pose.position", "pose.orientation"],
                     lambda o: (o.ee_position_desired, o.ee_quaternion_desired_xyzw),
                 ),
                 (

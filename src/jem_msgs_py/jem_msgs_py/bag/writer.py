@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -240,6 +240,43 @@ class BagWriter:
             self._start_ns = log_time_ns
         if self._end_ns is None or log_time_ns > self._end_ns:
             self._end_ns = log_time_ns
+        if time.monotonic() - self._last_flush >= self._flush_period_s:
+            self.flush()
+
+    def write_many(self, items: Iterable[tuple[str, bytes]], log_time_ns: int) -> None:
+        """Append several serialised messages at one log time (a step's), in order.
+
+        :meth:`write` with its checks done once per call: the offline runner's hot path
+        (~1.5 us per message with the foxglove backend, against ~3 through :meth:`write`).
+        """
+        if self._closed:
+            raise BagError(f"{self.mcap_path}: write after close")
+        log_time_ns = int(log_time_ns)
+        if log_time_ns < 0:
+            raise BagError(f"negative log time {log_time_ns} ns")
+        send = self._backend.write
+        channels, topics, sequence = self._channels, self._topics, self._sequence
+        wrote = False
+        try:
+            for topic, data in items:
+                channel = channels.get(topic)
+                if channel is None:
+                    raise BagError(f"topic {topic} was not declared with add_topic()")
+                seq = sequence[topic] = sequence[topic] + 1
+                send(channel, data, log_time_ns, log_time_ns, seq & 0xFFFFFFFF)
+                info = topics[topic]
+                info.message_count += 1
+                if info.message_count == 1:
+                    self._first_written.append(topic)
+                wrote = True
+        except OSError as exc:
+            raise BagError(f"{self.mcap_path}: write failed: {_reason(exc)}") from None
+        finally:
+            if wrote:
+                if self._start_ns is None or log_time_ns < self._start_ns:
+                    self._start_ns = log_time_ns
+                if self._end_ns is None or log_time_ns > self._end_ns:
+                    self._end_ns = log_time_ns
         if time.monotonic() - self._last_flush >= self._flush_period_s:
             self.flush()
 
