@@ -129,3 +129,28 @@ def test_publish_time_needs_the_python_backend(tmp_path: Path) -> None:
     assert (message.log_time, message.publish_time) == (5, 4)
     with pytest.raises(BagError, match="backend"):
         BagWriter(tmp_path, "x", backend="rust")
+
+
+@pytest.mark.parametrize("backend", ["python", "foxglove"])
+def test_write_many_is_write_at_one_log_time(tmp_path: Path, backend: str) -> None:
+    step = [(topic, data) for topic, _, data in PAYLOADS[3]]
+    bags = []
+    for name in ("many", "one"):
+        with BagWriter(tmp_path, name, backend=backend) as writer:
+            for topic, msg_type, _ in PAYLOADS[3]:
+                writer.add_topic(topic, msg_type, qos.STATE_QOS)
+            if name == "many":
+                writer.write_many(step, 3_000_000)
+                writer.write_many(step, 4_000_000)
+                with pytest.raises(BagError, match="add_topic"):
+                    writer.write_many([("/nope", b"")], 5_000_000)
+                with pytest.raises(BagError, match="negative"):
+                    writer.write_many(step, -1)
+            else:
+                for ns in (3_000_000, 4_000_000):
+                    for topic, data in step:
+                        writer.write(topic, data, ns)
+        with BagReader(writer.bag_dir) as reader:
+            bags.append((reader.topics(), reader.duration_ns, sorted(reader.messages())))
+    assert bags[0] == bags[1]
+    assert len(bags[0][2]) == 2 * len(step) and bags[0][1] == 1_000_000
