@@ -8,6 +8,7 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/crba.hpp>
@@ -62,15 +63,16 @@ double ratio_of(const Mat & A) {
   return s(0) > 0.0 ? s(s.size() - 1) / s(0) : 0.0;
 }
 
-// A^+ = A^T (A A^T)^{-1} by one LU solve of the Gram matrix (jem_controller.laws.base.right_pinv),
-// fixed sizes, no heap. ``singular`` is set where a pivot is exactly zero: numpy's solve raises
-// there, and the reference turns that into a non-finite torque.
+// A^+ = A^T (A A^T)^{-1} = Q R^{-T} from A^T = Q R (jem_controller.laws.base.right_pinv), fixed
+// sizes, no heap. ``singular`` is set where R has an exact zero on its diagonal: numpy's solve
+// raises there, and the reference turns that into a non-finite torque.
 template <int R, int N>
 Eigen::Matrix<double, N, R> right_pinv_fixed(const Eigen::Matrix<double, R, N> & A, bool & singular) {
-  const Eigen::Matrix<double, R, R> G = A * A.transpose();
-  const Eigen::PartialPivLU<Eigen::Matrix<double, R, R>> lu(G);
-  if ((lu.matrixLU().diagonal().array() == 0.0).any()) singular = true;
-  return lu.solve(A).transpose();
+  const Eigen::HouseholderQR<Eigen::Matrix<double, N, R>> qr(A.transpose());
+  const Eigen::Matrix<double, N, R> Q = qr.householderQ() * Eigen::Matrix<double, N, R>::Identity();
+  const Eigen::Matrix<double, R, R> Rm = qr.matrixQR().template topRows<R>().template triangularView<Eigen::Upper>();
+  if ((Rm.diagonal().array() == 0.0).any()) singular = true;
+  return Rm.template triangularView<Eigen::Upper>().solve(Q.transpose()).transpose();
 }
 
 Eigen::Vector4d quaternion_xyzw(const Mat3 & R) {

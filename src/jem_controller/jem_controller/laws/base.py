@@ -26,13 +26,16 @@ from jem_msgs_py.status import Mode
 def right_pinv(A: np.ndarray) -> np.ndarray:
     """A^+ = A^T (A A^T)^{-1} of a wide matrix of full row rank (m x n, m < n).
 
-    Equal to the SVD pseudo-inverse while A has full row rank, at a fraction of its cost:
-    one m x m symmetric solve (the Gram matrix is symmetric, so solve(A A^T, A)^T =
-    A^T (A A^T)^{-1}). An exactly rank-deficient A raises ``LinAlgError``, which the
-    controller turns into a non-finite torque (a divergence), as the blow-up of the SVD
-    pseudo-inverse near rank loss would be.
+    Formed from the QR factorisation A^T = Q R (Q n x m orthonormal, R m x m upper
+    triangular): A^+ = Q R^{-T} = (R^{-1} Q^T)^T, one triangular solve. Equal to the SVD
+    pseudo-inverse while A has full row rank; its round-off grows with cond(A), where the
+    normal equations (solving with the Gram matrix A A^T) grow with cond(A)^2 (H_Mm's
+    Gram matrix reaches 1e5 on the paths). An exactly rank-deficient A (a zero on R's
+    diagonal) raises ``LinAlgError``, which the controller turns into a non-finite torque
+    (a divergence), as the blow-up of the SVD pseudo-inverse near rank loss would be.
     """
-    return np.linalg.solve(A @ A.T, A).T
+    Q, R = np.linalg.qr(A.T)
+    return np.linalg.solve(R, Q.T).T  # R is triangular: the LU takes no pivot
 
 
 def ee_reference_acceleration(Q: Quantities, ref: Reference, gains: Gains) -> np.ndarray:

@@ -1,0 +1,121 @@
+"""The compiled core against the reference on the five scenarios, 40 s each (``slow``).
+
+For each scenario file, three loops without ROS or bag, as the offline runner steps:
+
+- the reference closed loop (Python plant, Python controller);
+- the compiled controller fed the reference loop's states: per step, every output agrees
+  with the reference controller's to 1e-12 relative to that output's scale in the run (its
+  largest norm: a torque that is zero at rest carries round-off only), with the same mode,
+  switch and divergence;
+- the compiled closed loop (C++ plant, C++ controller): its trajectory agrees with the
+  reference one to 1e-9 relative (to the run's largest |q| and |v|) at every step, and it
+  diverges, switches and completes at the same steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+from helpers import PARAMS_DIR
+
+from jem_controller.controller import Controller
+from jem_controller.controller_params import build_config, resolve_values
+from jem_controller.runner.plant_setup import plant_setup
+from jem_controller.runner.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+SCENARIOS = ("sim1", "sim2", "sim3", "sim4", "sim4_auto")
+STEP_REL = 1e-12
+TRAJECTORY_REL = 1e-9
+FIELDS = (
+    "tau",
+    "status",
+    "ee_position",
+    "ee_quaternion_xyzw",
+    "ee_position_desired",
+    "ee_quaternion_desired_xyzw",
+    "momentum",
+)
+
+
+def closed_loop(setup: Any, config: Any, backend: str, shadow: Any = None) -> dict[str, Any]:
+    """Run the scenario with ``backend`` for plant and controller; states, outcome, switches.
+
+    ``shadow(t, q, v, out)`` is called with every state and the controller's output.
+    """
+    plant_cfg = dataclasses.replace(setup.config.plant, backend=backend)
+    from jem_dynamics_sim.brakes import BrakedArm
+
+    plant = BrakedArm(setup.model, plant_cfg, setup.config.q0)
+    cfg = dataclasses.replace(config, backend=backend)
+    controller = None
+    qs, vs = [], []
+    diverged_at = None
+    for k in range(setup.n_states):
+        q, v = plant.q, plant.v
+        qs.append(q)
+        vs.append(v)
+        t = k * setup.dt_ns * 1e-9
+        if controller is None:
+            controller = Controller(setup.model, cfg, q)
+        out = controller.step(t, q, v)
+        if shadow is not None:
+            shadow(t, q, v, out)
+        if out.diverged is not None:
+            diverged_at = k
+            break
+        if k + 1 == setup.n_states:
+            break
+        plant.step(setup.applied_tau(out.tau))
+    return {
+        "q": np.array(qs),
+        "v": np.array(vs),
+        "diverged_at": diverged_at,
+        "events": [(e.t, e.from_mode, e.to_mode) for e in controller.events],
+    }
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_compiled_core_reproduces_the_reference_run(name: str) -> None:
+    scenario = load_scenario(PARAMS_DIR / "scenarios" / f"{name}.yaml")
+    setup = plant_setup(scenario.plant)
+    config = build_config(resolve_values(scenario.controller))
+    shadow: dict[str, Any] = {
+        "ctrl": None,
+        "diff": dict.fromkeys(FIELDS, 0.0),  # largest |compiled - reference| per field
+        "scale": dict.fromkeys(FIELDS, 0.0),  # largest |reference| per field
+        "steps": 0,
+    }
+
+    def compare(t: float, q: np.ndarray, v: np.ndarray, ref_out: Any) -> None:
+        if shadow["ctrl"] is None:
+            shadow["ctrl"] = Controller(setup.model, dataclasses.replace(config), q)
+        out = shadow["ctrl"].step(t, q, v)
+        assert (out.mode, out.switched, out.diverged) == (
+            ref_out.mode,
+            ref_out.switched,
+            ref_out.diverged,
+        ), f"t = {t:.3f} s"
+        for f in FIELDS:
+            a, b = getattr(ref_out, f), getattr(out, f)
+            shadow["diff"][f] = max(shadow["diff"][f], float(np.linalg.norm(a - b)))
+            shadow["scale"][f] = max(shadow["scale"][f], float(np.linalg.norm(a)))
+        shadow["steps"] += 1
+
+    ref = closed_loop(setup, config, "reference", shadow=compare)
+    worst = {f: shadow["diff"][f] / shadow["scale"][f] for f in FIELDS}
+    assert max(worst.values()) <= STEP_REL, f"per-step relative differences {worst}"
+
+    fast = closed_loop(setup, config, "compiled")
+    assert fast["diverged_at"] == ref["diverged_at"]
+    assert fast["events"] == ref["events"]
+    assert len(fast["q"]) == len(ref["q"]) == shadow["steps"]
+    # Relative to the scale of the run, as per step (v starts at zero).
+    for key in ("q", "v"):
+        diff = float(np.max(np.linalg.norm(ref[key] - fast[key], axis=1)))
+        scale = float(np.max(np.linalg.norm(ref[key], axis=1)))
+        assert diff <= TRAJECTORY_REL * scale, f"{key}: {diff / scale:.3g} relative"
