@@ -1,8 +1,10 @@
-"""Controller step time per law: median and 95th percentile over a short closed-loop run.
+"""Controller step time per law and backend: median and 95th percentile, closed loop.
 
 Runs each law on the plant (Sim 2/Sim 4 settings) for ``steps`` control steps and times
-``Controller.step`` alone (the plant step is excluded). Prints one line per law; ``run()``
-returns the figures as a dict for other scripts.
+``Controller.step`` alone (the plant step is excluded), for the compiled step (jem_core) and
+the Python reference, interleaved law by law in the same run so that their ratio is
+meaningful on a noisy machine. Prints one line per law and backend; ``run()`` returns the
+figures as a dict for other scripts (``controller_step_us``: the compiled median, worst law).
 
     python bench/bench_controller.py [--steps 2000] [--smoke]
 """
@@ -36,6 +38,7 @@ CONFIGS = {
         switching=SwitchingSpec(mode="manual", t_in=0.0, t_out=1e6),
     ),
 }
+BACKENDS = ("compiled", "reference")
 
 
 def _time_steps(model, config: ControllerConfig, steps: int) -> np.ndarray:
@@ -52,16 +55,27 @@ def _time_steps(model, config: ControllerConfig, steps: int) -> np.ndarray:
 
 
 def run(steps: int = 2000) -> dict:
-    """{"<law>": {"median_us", "p95_us", "steps"}, "quantities": {...}} step times [us]."""
+    """Step times [us]: {"<law>" (compiled), "<law>_reference": {"median_us", "p95_us",
+    "steps"}, "quantities": {...}, "controller_step_us": worst compiled median,
+    "speedup_<law>": reference / compiled median}."""
     model = load_model()
     result: dict = {}
     for law, cfg in CONFIGS.items():
-        dts = _time_steps(model, cfg, steps) * 1e6
-        result[law] = {
-            "median_us": float(np.median(dts)),
-            "p95_us": float(np.percentile(dts, 95)),
-            "steps": steps,
-        }
+        for backend in BACKENDS:
+            config = ControllerConfig(**{**cfg.__dict__, "backend": backend})
+            dts = _time_steps(model, config, steps) * 1e6
+            result[law if backend == "compiled" else f"{law}_reference"] = {
+                "median_us": float(np.median(dts)),
+                "p95_us": float(np.percentile(dts, 95)),
+                "steps": steps,
+            }
+        result[f"speedup_{law}"] = (
+            result[f"{law}_reference"]["median_us"] / result[law]["median_us"]
+        )
+    result["controller_step_us"] = max(result[law]["median_us"] for law in CONFIGS)
+    result["controller_step_us_reference"] = max(
+        result[f"{law}_reference"]["median_us"] for law in CONFIGS
+    )
     ev = QuantityEvaluator(model)
     v = np.full(12, 0.01)
     dts = np.empty(steps)
@@ -90,10 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     # Step times scale with the machine's load; print it so the figures can be read.
     print(f"load average (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     for name, r in run(args.steps).items():
-        print(
-            f"{name:10s} median {r['median_us']:7.1f} us  p95 {r['p95_us']:7.1f} us"
-            f"  ({r['steps']} steps)"
-        )
+        if isinstance(r, dict):
+            print(
+                f"{name:14s} median {r['median_us']:7.1f} us  p95 {r['p95_us']:7.1f} us"
+                f"  ({r['steps']} steps)"
+            )
+        else:
+            print(f"{name:14s} {r:7.1f}")
     return 0
 
 

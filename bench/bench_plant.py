@@ -34,13 +34,36 @@ def _rate(fn, n: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
+def _step_times_us(plant: FlexibleJointPlant, tau: np.ndarray, n: int) -> np.ndarray:
+    dts = np.empty(n)
+    for k in range(n):
+        t0 = time.perf_counter()
+        plant.step(tau)
+        dts[k] = time.perf_counter() - t0
+    return dts * 1e6
+
+
 def run(n_steps: int = 4000, repeats: int = 5) -> dict:
-    """Median rates [1/s] of: plant step (substeps 1 and 2), step + sensors, one ABA call."""
+    """Median rates [1/s] of: plant step (substeps 1 and 2), step + sensors, one ABA call;
+    ``plant_step_us`` p50 of one step, compiled and reference (interleaved runs)."""
     model = load_model()
     rng = np.random.default_rng(0)
     q0 = Q0 + rng.uniform(-0.01, 0.01, 12)
     tau = rng.uniform(-5.0, 5.0, 9)  # [N m]
     results: dict[str, float] = {}
+    times: dict[str, list[np.ndarray]] = {"compiled": [], "reference": []}
+    for _ in range(repeats):
+        for backend in times:
+            plant = FlexibleJointPlant(
+                model, PlantParams(backend=backend), q0, q_motor_macro=Q0[:3]
+            )
+            times[backend].append(_step_times_us(plant, tau, n_steps))
+    for backend, runs in times.items():
+        all_times = np.concatenate(runs)
+        suffix = "" if backend == "compiled" else "_reference"
+        results[f"plant_step_us{suffix}"] = float(np.median(all_times))
+        results[f"plant_step_p95_us{suffix}"] = float(np.percentile(all_times, 95))
+    results["plant_speedup"] = results["plant_step_us_reference"] / results["plant_step_us"]
     for substeps in (1, 2):
         plant = FlexibleJointPlant(model, PlantParams(substeps=substeps), q0, q_motor_macro=Q0[:3])
         results[f"steps_per_s_substeps{substeps}"] = _rate(
@@ -76,6 +99,10 @@ def main(argv: list[str] | None = None) -> int:
         print("bench_plant: --steps and --repeats must be >= 1", file=sys.stderr)
         return 2
     r = run(args.steps, args.repeats)
+    print(
+        f"plant step p50: {r['plant_step_us']:.1f} us compiled, "
+        f"{r['plant_step_us_reference']:.1f} us reference (x{r['plant_speedup']:.1f})"
+    )
     print(f"plant steps/s (RK4, 1 sub-step):  {r['steps_per_s_substeps1']:10.0f}")
     print(f"plant steps/s (RK4, 2 sub-steps): {r['steps_per_s_substeps2']:10.0f}")
     print(f"plant step + sensors per s:       {r['steps_with_sensors_per_s']:10.0f}")

@@ -33,7 +33,12 @@ BENCHES = (
 )
 # The figures (docs/performance.md), lifted to the top level: key -> (bench, key).
 FIGURES = {
+    "controller_step_us": ("bench_controller", "controller_step_us"),
+    "controller_step_us_reference": ("bench_controller", "controller_step_us_reference"),
+    "plant_step_us": ("bench_plant", "plant_step_us"),
+    "plant_step_us_reference": ("bench_plant", "plant_step_us_reference"),
     "offline_steps_per_s": ("bench_offline", "offline_steps_per_s"),
+    "offline_core_steps_per_s": ("bench_offline", "offline_core_steps_per_s"),
     "lockstep_realtime_factor": ("bench_graph", "lockstep_realtime_factor"),
     "realtime_jitter_p99_us": ("bench_graph", "realtime_jitter_p99_us"),
     "realtime_jitter_max_us": ("bench_graph", "realtime_jitter_max_us"),
@@ -43,7 +48,10 @@ FIGURES = {
     "rss_growth_mb": ("bench_graph", "rss_growth_mb"),
 }
 TARGETS = {
+    "controller_step_us": 30.0,
+    "plant_step_us": 15.0,
     "offline_steps_per_s": 20_000,
+    "offline_core_steps_per_s": 50_000,
     "lockstep_realtime_factor": 2.0,
     "realtime_jitter_p99_us": 200.0,
     "late_effort_fraction": 0.001,
