@@ -96,7 +96,8 @@ class Controller:
             Mode.MCC: MomentumConservationControl(g),
         }
         self.detector = DivergenceDetector(config.divergence)
-        self.last_quantities: Quantities | None = None
+        self._last_quantities: Quantities | None = None
+        self._last_state: tuple[np.ndarray, np.ndarray] | None = None  # compiled steps
         self._core = None
         if config.backend == "compiled":
             self._core = _compiled_core(model, config, q_init)
@@ -121,9 +122,18 @@ class Controller:
             if not self._core.has_quantities:
                 return None
             return Measures(*(float(x) for x in self._core.all_measures()))
-        if self.last_quantities is None:
+        if self._last_quantities is None:
             return None
-        return compute_measures(self.last_quantities, self.det_a_start)
+        return compute_measures(self._last_quantities, self.det_a_start)
+
+    @property
+    def last_quantities(self) -> Quantities | None:
+        """The quantities at the last step's state (the compiled step keeps its own in C++;
+        for it they are evaluated here on demand, by the reference evaluator)."""
+        if self._core is not None and self._last_state is not None:
+            self._last_quantities = self.evaluator.evaluate(*self._last_state)
+            self._last_state = None
+        return self._last_quantities
 
     @property
     def events(self) -> list[SwitchEvent]:
@@ -185,7 +195,7 @@ class Controller:
         st[status.SIM_TIME] = t
         st[status.DIVERGED] = 0.0 if div is None else 1.0
 
-        self.last_quantities = Q
+        self._last_quantities = Q
         return ControlOutput(
             tau=np.asarray(tau, dtype=float),
             mode=mode,
@@ -204,6 +214,7 @@ class Controller:
         core = self._core
         buf, views = self._views.new()
         flags = core.step_into(t, q, v, buf)
+        self._last_state = (q.copy(), v.copy())  # for last_quantities, on demand
         switched = bool(flags & 4)
         if switched:
             t_e, frm, to, measure, reason, hold = core.last_event()
