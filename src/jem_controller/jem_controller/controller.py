@@ -67,10 +67,19 @@ def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
     return pin.SE3ToXYZQUAT(pin.SE3(R, _ZERO3))[3:]
 
 
-def _state(name: str, x: np.ndarray, n: int = 12) -> np.ndarray:
+def _shaped(name: str, x: np.ndarray, n: int = 12) -> np.ndarray:
+    """``x`` as a float array of shape (n,), or ValueError (as :func:`_state`, no finiteness)."""
     x = np.asarray(x, dtype=float)
     if x.shape != (n,):
         raise ValueError(f"{name}: expected shape ({n},), got {x.shape}")
+    return x
+
+
+_MODES = tuple(Mode(i) for i in range(3))  # Mode(i) costs ~1 us; the step needs it per call
+
+
+def _state(name: str, x: np.ndarray, n: int = 12) -> np.ndarray:
+    x = _shaped(name, x, n)
     if not np.isfinite(x).all():  # the method: a third of np.all's call overhead
         raise ValueError(f"{name}: non-finite value")
     return x
@@ -148,12 +157,12 @@ class Controller:
         ``q_motor`` (motor-side positions) is accepted for the wire contract but not needed:
         with the motor side held, the deflection rate of j1..j3 equals qd_M.
         """
-        q = _state("q", q)
-        v = _state("v", v)
         if q_motor is not None:
             _state("q_motor", q_motor)
-        if self._core is not None:
-            return self._step_compiled(t, q, v)
+        if self._core is not None:  # the C++ step checks finiteness itself, with these messages
+            return self._step_compiled(t, _shaped("q", q), _shaped("v", v))
+        q = _state("q", q)
+        v = _state("v", v)
         Q = self.evaluator.evaluate(q, v)
         # Only what this step uses: det A and sigma ratio of J_m (status) and the configured
         # measure (status, supervisor). The other diagnostics: ``last_measures``.
@@ -227,7 +236,7 @@ class Controller:
             diverged = str(Divergence(t=t_d, reason=reason))
         return ControlOutput(
             tau=views[0],
-            mode=Mode(flags & 3),
+            mode=_MODES[flags & 3],
             status=views[1],
             ee_position=views[2],
             ee_quaternion_xyzw=views[3],

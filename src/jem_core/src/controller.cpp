@@ -147,6 +147,10 @@ void ControllerCore::evaluate(const Eigen::Ref<const Vec12> & q, const Eigen::Re
   Q_.J_m = J_.rightCols<9>();
   Q_.ee_velocity = J_ * v;
   Q_.p_m = Q_.H_bm * v_m;
+  // J_m^T = Q R, shared by the measures and the laws' J_m^+ (right_pinv_fixed's form).
+  const Eigen::HouseholderQR<Eigen::Matrix<double, 9, 6>> qr(Q_.J_m.transpose());
+  QJ_ = qr.householderQ();
+  RJ_ = qr.matrixQR().topRows<6>().triangularView<Eigen::Upper>();
   has_quantities_ = true;
 }
 
@@ -177,7 +181,7 @@ double ControllerCore::measure_by_id(MeasureId id, double det) const {
     }
     case MeasureId::ASigmaRatio: return ratio_of(row_normalised(A));
     case MeasureId::HmmSigmaRatio: return ratio_of(row_normalised(Q.H_Mm));
-    case MeasureId::JmSigmaRatio: return ratio_of(Q.J_m);
+    case MeasureId::JmSigmaRatio: return ratio_of(RJ_);
     case MeasureId::AxSigmaRatio: {
       Mat89 Ax;
       Ax << Q.J_m, Q.H_bm.bottomRows<2>();
@@ -192,21 +196,22 @@ double ControllerCore::measure_by_id(MeasureId id, double det) const {
 }
 
 double ControllerCore::vs_and_jm(double & jm) const {
-  // One full SVD of J_m gives its conditioning and an orthonormal basis V2 of ker J_m;
-  // H_Mm N_J has the singular values of H_Mm V2 (jem_controller.measures._vs_ratio).
-  // SVD of J_m^T: its full U is J_m's V (a fixed-size wide matrix has no full V in Eigen).
-  const Eigen::JacobiSVD<Eigen::Matrix<double, 9, 6>, Eigen::FullPivHouseholderQRPreconditioner>
-    svd(Q_.J_m.transpose(), Eigen::ComputeFullU);
-  const auto & sJ = svd.singularValues();
+  // J_m^T = Q R (evaluate): J_m has the singular values of R, and the last three columns of
+  // the full Q span ker J_m when J_m has full rank; H_Mm N_J has the singular values of
+  // H_Mm V2 for any orthonormal basis V2 of ker J_m (jem_controller.measures._vs_ratio).
+  const auto sJ = Eigen::JacobiSVD<Eigen::Matrix<double, 6, 6>>(RJ_).singularValues();
   jm = sJ(0) > 0.0 ? sJ(5) / sJ(0) : 0.0;
   int rank = 0;
   if (sJ(0) > 0.0) {
     for (int i = 0; i < 6; ++i) rank += sJ(i) > sJ(0) * 1e-12 ? 1 : 0;
   }
   if (rank == 6) {  // the usual case: a 3x3 H_Mm V2
-    const Mat3 HV2 = Q_.H_Mm * svd.matrixU().rightCols<3>();
+    const Mat3 HV2 = Q_.H_Mm * QJ_.rightCols<3>();
     return ratio_of(row_normalised(HV2));
   }
+  // Rank-deficient J_m: its kernel is larger than Q's complement; take it from an SVD.
+  const Eigen::JacobiSVD<Eigen::Matrix<double, 9, 6>, Eigen::FullPivHouseholderQRPreconditioner>
+    svd(Q_.J_m.transpose(), Eigen::ComputeFullU);
   const Eigen::MatrixXd HV2 = Q_.H_Mm * svd.matrixU().rightCols(9 - rank);
   return sigma_ratio(row_normalised(HV2));
 }
@@ -219,7 +224,7 @@ void ControllerCore::status_measures(double & det, double & jm, double & measure
     measure = vs_and_jm(jm);
     return;
   }
-  jm = ratio_of(Q_.J_m);
+  jm = ratio_of(RJ_);  // J_m^T = Q R: the singular values of J_m
   measure = s_.measure == MeasureId::JmSigmaRatio ? jm : measure_by_id(s_.measure, det);
 }
 
@@ -267,13 +272,18 @@ void ControllerCore::supervise(double t, double measure) {
   out_.switched = true;
 }
 
+Eigen::Matrix<double, 9, 6> ControllerCore::J_pinv_from_qr(bool & singular) const {
+  if ((RJ_.diagonal().array() == 0.0).any()) singular = true;
+  return RJ_.triangularView<Eigen::Upper>().solve(QJ_.leftCols<6>().transpose()).transpose();
+}
+
 Vec9 ControllerCore::law_acceleration(LawId law, const Vec6 & aref, const Vec3 & hold) const {
   const Quantities & Q = Q_;
   const auto qd_M = Q.v.head<3>();
   bool singular = false;
   Vec9 qdd;
   if (law == LawId::VSC) {  // (26)-(27)
-    const Eigen::Matrix<double, 9, 6> J_pinv = right_pinv_fixed(Q.J_m, singular);
+    const Eigen::Matrix<double, 9, 6> J_pinv = J_pinv_from_qr(singular);
     const Mat9 N_J = Mat9::Identity() - J_pinv * Q.J_m;
     const Vec9 primary = J_pinv * (aref - Q.dJ_qd);
     const Vec3 wrench = s_.G_M.cwiseProduct(qd_M) - Q.dH_Mm_qd + Q.H_Mm * (J_pinv * Q.dJ_qd);
@@ -284,7 +294,7 @@ Vec9 ControllerCore::law_acceleration(LawId law, const Vec6 & aref, const Vec3 &
     const Mat9 N_H = Mat9::Identity() - H_pinv * Q.H_Mm;
     const Vec9 primary = H_pinv * (s_.G_M.cwiseProduct(qd_M) - Q.dH_Mm_qd);
     const Vec6 task = aref - Q.dJ_qd + Q.J_m * (H_pinv * Q.dH_Mm_qd);
-    const Eigen::Matrix<double, 9, 6> J_pinv = right_pinv_fixed(Q.J_m, singular);
+    const Eigen::Matrix<double, 9, 6> J_pinv = J_pinv_from_qr(singular);
     qdd = primary + N_H * (J_pinv * task);
   } else {  // mcc (18)-(20)
     Mat89 A;

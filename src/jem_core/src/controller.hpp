@@ -117,6 +117,7 @@ class ControllerCore {
                  double & progress) const;
   void status_measures(double & det, double & jm, double & measure) const;
   double vs_and_jm(double & jm) const;
+  Eigen::Matrix<double, 9, 6> J_pinv_from_qr(bool & singular) const;
   double measure_by_id(MeasureId id, double det) const;
   void supervise(double t, double measure);
   std::string divergence_check(const Vec9 & tau, double pos_err, double ori_err) const;
@@ -128,6 +129,8 @@ class ControllerCore {
   pinocchio::JointIndex mini_root_;
   Eigen::Matrix<double, 6, 12> J_, dJ_;
   Eigen::Matrix<double, 3, 12> Jc_;
+  Eigen::Matrix<double, 9, 9> QJ_;  // J_m^T = Q R (full Q), made by evaluate()
+  Eigen::Matrix<double, 6, 6> RJ_;
   Vec3 p0_;
   Mat3 R0_;
   double det_a_start_ = 0.0;
