@@ -31,7 +31,7 @@ find_package(pinocchio REQUIRED)
 find_package(nanobind CONFIG REQUIRED)
 
 nanobind_add_module(_core NB_DOMAIN jem_core NOMINSIZE
-  src/chain.cpp src/plant.cpp src/controller.cpp src/bindings.cpp)
+  src/chain.cpp src/plant.cpp src/controller.cpp src/closed_loop.cpp src/bindings.cpp)
 target_include_directories(_core PRIVATE src)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
 # Portable optimisation: x86-64-v2 runs on any x86-64 of the last 15 years (no -march=native,

@@ -19,17 +19,22 @@ import pinocchio as pin
 from jem_core._core import (
     OUTPUT_LAYOUT,
     OUTPUT_SIZE,
+    RECORD_LAYOUT,
+    RECORD_SIZE,
     Chain,
     ControllerCore,
     ControllerSettings,
     Law,
     PlantCore,
     SwitchMode,
+    run_closed_loop,
 )
 
 __all__ = [
     "OUTPUT_LAYOUT",
     "OUTPUT_SIZE",
+    "RECORD_LAYOUT",
+    "RECORD_SIZE",
     "Chain",
     "ControllerCore",
     "ControllerSettings",
@@ -38,6 +43,7 @@ __all__ = [
     "SwitchMode",
     "UnsupportedModelError",
     "chain",
+    "run_closed_loop",
 ]
 
 # Joint types a revolute chain may hold, as the C++ enum jem::JointKind numbers them.

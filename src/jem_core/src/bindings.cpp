@@ -12,6 +12,7 @@
 #include <nanobind/stl/vector.h>
 
 #include "chain.hpp"
+#include "closed_loop.hpp"
 #include "controller.hpp"
 #include "plant.hpp"
 
@@ -31,6 +32,9 @@ struct Chain {
 };
 
 using OutBuffer = nb::ndarray<double, nb::numpy, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using RecordBuffer =
+  nb::ndarray<double, nb::numpy, nb::shape<-1, jem::kRecSize>, nb::c_contig, nb::device::cpu>;
+using FlagBuffer = nb::ndarray<std::int32_t, nb::numpy, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
 
 // Layout of the flat output buffer of ControllerCore.step_into, in this order.
 constexpr int kTau = 0, kStatus = 9, kEePos = 19, kEeQuat = 22, kEePosDes = 26, kEeQuatDes = 29,
@@ -162,6 +166,44 @@ NB_MODULE(_core, m) {
     .def_rw("ee_pos_error_limit_m", &ControllerSettings::ee_pos_error_limit_m)
     .def_rw("ee_ori_error_limit_rad", &ControllerSettings::ee_ori_error_limit_rad);
 
+  m.attr("RECORD_SIZE") = jem::kRecSize;
+  m.attr("RECORD_LAYOUT") = nb::make_tuple(
+    nb::make_tuple("q", jem::kRecQ, 12), nb::make_tuple("v", jem::kRecV, 12),
+    nb::make_tuple("q_motor", jem::kRecQMotor, 12), nb::make_tuple("v_motor", jem::kRecVMotor, 12),
+    nb::make_tuple("effort", jem::kRecEffort, 12), nb::make_tuple("output", jem::kRecOut, kOutSize));
+  m.def(
+    "run_closed_loop",
+    [](PlantCore & plant, ControllerCore & controller, OutBuffer tau,
+       const jem::Vec9 & torque_limit, long k0, long n_states, std::int64_t dt_ns,
+       std::int64_t first_ns, RecordBuffer rec, FlagBuffer flags, long n) {
+      if (tau.shape(0) != 9) throw std::invalid_argument("closed loop: tau must have 9 entries");
+      if (plant.nv() != 12) throw std::invalid_argument("closed loop: the plant needs 12 joints");
+      if (n < 0 || n > long(rec.shape(0)) || n > long(flags.shape(0))) {
+        throw std::invalid_argument("closed loop: n exceeds the record buffers");
+      }
+      if (!(dt_ns > 0) || k0 < 0 || k0 >= n_states) {
+        throw std::invalid_argument("closed loop: bad step span");
+      }
+      Eigen::Map<jem::Vec9> tau_io(tau.data());
+      jem::Vec9 applied = tau_io;
+      jem::LoopStop stop;
+      long done;
+      {
+        // Pure C++ on buffers the caller keeps alive: other Python threads may run meanwhile.
+        nb::gil_scoped_release release;
+        done = jem::run_closed_loop(plant, controller, applied, torque_limit,
+                                    jem::LoopSpan{k0, n_states, dt_ns, first_ns}, n, rec.data(),
+                                    flags.data(), stop);
+      }
+      tau_io = applied;
+      return nb::make_tuple(done, int(stop));
+    },
+    "plant"_a, "controller"_a, "tau"_a, "torque_limit"_a, "k0"_a, "n_states"_a, "dt_ns"_a,
+    "first_ns"_a, "record"_a, "flags"_a, "n"_a,
+    "Up to n closed-loop steps from state k0 into record rows (RECORD_LAYOUT) and flags "
+    "(as step_into's); tau: the applied torque, in and out. Returns (steps, stop): stop 0 "
+    "count, 1 end, 2 diverged, 3 effort refused, 4 non-finite state (step not recorded).");
+
   nb::class_<ControllerCore>(m, "ControllerCore", "One controller step per measured state.")
     .def(
       "__init__",
@@ -198,6 +240,15 @@ NB_MODULE(_core, m) {
                               e.has_hold ? nb::cast(Eigen::Vector3d(e.momentum_hold)) : nb::none());
       },
       "The newest switch: (t, from, to, measure, reason, momentum hold or None).")
+    .def(
+      "event",
+      [](const ControllerCore & c, size_t i) {
+        if (i >= c.events().size()) throw nb::index_error("no such switch event");
+        const auto & e = c.events()[i];
+        return nb::make_tuple(e.t, e.from_mode, e.to_mode, e.measure, e.reason,
+                              e.has_hold ? nb::cast(Eigen::Vector3d(e.momentum_hold)) : nb::none());
+      },
+      "i"_a, "Switch i, as last_event gives the newest.")
     .def_prop_ro("event_count", [](const ControllerCore & c) { return c.events().size(); })
     .def(
       "divergence",
