@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -277,6 +278,52 @@ class BagWriter:
                     self._start_ns = log_time_ns
                 if self._end_ns is None or log_time_ns > self._end_ns:
                     self._end_ns = log_time_ns
+        if time.monotonic() - self._last_flush >= self._flush_period_s:
+            self.flush()
+
+    def write_batch(
+        self, topics: Sequence[str], data: Sequence[bytes], log_times_ns: Sequence[int]
+    ) -> None:
+        """Append message i (``data[i]`` on ``topics[i]`` at ``log_times_ns[i]``), in order.
+
+        What :meth:`write_many` per step gives, with the bookkeeping done once for the batch
+        (the offline runner's chunks of closed-loop steps: ~1000 steps, ~10 messages each).
+        """
+        if self._closed:
+            raise BagError(f"{self.mcap_path}: write after close")
+        if not (len(topics) == len(data) == len(log_times_ns)):
+            raise BagError("write_batch: topics, data and log times differ in length")
+        if not topics:
+            return
+        undeclared = [t for t in dict.fromkeys(topics) if t not in self._channels]
+        if undeclared:
+            raise BagError(f"topic {undeclared[0]} was not declared with add_topic()")
+        times = [int(t) for t in log_times_ns]
+        if min(times) < 0:
+            raise BagError(f"negative log time {min(times)} ns")
+        channels = list(map(self._channels.__getitem__, topics))
+        send, sequence = self._backend.write, self._sequence
+        written = 0
+        try:
+            for topic, channel, payload, log_ns in zip(topics, channels, data, times, strict=True):
+                seq = sequence[topic] = sequence[topic] + 1
+                send(channel, payload, log_ns, log_ns, seq & 0xFFFFFFFF)
+                written += 1
+        except OSError as exc:
+            raise BagError(f"{self.mcap_path}: write failed: {_reason(exc)}") from None
+        finally:
+            if written:
+                done = topics if written == len(topics) else topics[:written]
+                for topic, n in Counter(done).items():  # in the order of first appearance
+                    info = self._topics[topic]
+                    if info.message_count == 0:
+                        self._first_written.append(topic)
+                    info.message_count += n
+                lo, hi = min(times[:written]), max(times[:written])
+                if self._start_ns is None or lo < self._start_ns:
+                    self._start_ns = lo
+                if self._end_ns is None or hi > self._end_ns:
+                    self._end_ns = hi
         if time.monotonic() - self._last_flush >= self._flush_period_s:
             self.flush()
 
