@@ -38,13 +38,24 @@ def _status_values(out: Any) -> np.ndarray:
 
 
 class _Group:
-    """The recorded subset of one node's messages of a step, in publishing order."""
+    """The recorded subset of one node's messages of a step, in publishing order.
 
-    def __init__(self, entries: list[tuple[str, Any, list[str], Parts]], recorded: Collection[str]):
+    Each entry: topic, prototype, slots, the slots' values of a step (``parts``) and the
+    names of the same values as columns of a closed-loop record (``columns``,
+    :mod:`jem_controller.runner.chunk_messages`).
+    """
+
+    def __init__(
+        self,
+        entries: list[tuple[str, Any, list[str], Parts, tuple[str, ...]]],
+        recorded: Collection[str],
+    ):
         chosen = [e for e in entries if e[0] in recorded]
         self.topics = [topic for topic, *_ in chosen]
-        self._parts = [parts for *_, parts in chosen]
-        self._batch = CdrBatch([FixedLayout(proto, slots) for _, proto, slots, _ in chosen])
+        self._parts = [parts for _, _, _, parts, _ in chosen]
+        self.columns = [columns for *_, columns in chosen]
+        self.layouts = [FixedLayout(proto, slots) for _, proto, slots, _, _ in chosen]
+        self._batch = CdrBatch(self.layouts)
 
     def encode(self, stamp_ns: int, source: Any) -> list[tuple[str, bytes]]:
         data = self._batch.encode(stamp_ns, [parts(source) for parts in self._parts])
@@ -66,18 +77,20 @@ class StepMessages:
         state_slots = ["header.stamp", "position", "velocity", "effort"]
         self._plant = _Group(
             [
-                (topics.CLOCK, Clock(), ["clock"], lambda m: ()),
+                (topics.CLOCK, Clock(), ["clock"], lambda m: (), ()),
                 (
                     name(topics.MOTOR_STATES),
                     state,
                     state_slots,
                     lambda m: (m.motor_position, m.motor_velocity, m.joint_effort),
+                    ("q_motor", "v_motor", "effort"),
                 ),
                 (
                     name(topics.JOINT_STATES),
                     state,
                     state_slots,
                     lambda m: (m.output_position, m.output_velocity, m.joint_effort),
+                    ("q", "v", "effort"),
                 ),
             ],
             recorded,
@@ -92,34 +105,47 @@ class StepMessages:
                     make_joint_state(0, topics.ACTIVE_JOINT_NAMES, effort=np.zeros(9)),
                     ["header.stamp", "effort"],
                     lambda o: (o.tau,),
+                    ("tau",),
                 ),
                 (
                     name(topics.EE_POSE),
                     pose,
                     ["header.stamp", "pose.position", "pose.orientation"],
                     lambda o: (o.ee_position, o.ee_quaternion_xyzw),
+                    ("ee_position", "ee_quaternion_xyzw"),
                 ),
                 (
                     name(topics.EE_POSE_DESIRED),
                     pose,
                     ["header.stamp", "pose.position", "pose.orientation"],
                     lambda o: (o.ee_position_desired, o.ee_quaternion_desired_xyzw),
+                    ("ee_position_desired", "ee_quaternion_desired_xyzw"),
                 ),
                 (
                     name(topics.MOMENTUM),
                     make_vector3(0, topics.BASE_FRAME, zero3),
                     ["header.stamp", "vector"],
                     lambda o: (o.momentum,),
+                    ("momentum",),
                 ),
                 (
                     name(topics.STATUS),
                     make_status(np.zeros(status.SIZE)),
                     ["data"],
                     lambda o: (_status_values(o),),
+                    ("status",),
                 ),
             ],
             recorded,
         )
+
+    @property
+    def plant_group(self) -> _Group:
+        return self._plant
+
+    @property
+    def controller_group(self) -> _Group:
+        return self._controller
 
     def plant(self, stamp_ns: int, meas: Any) -> list[tuple[str, bytes]]:
         """``/clock``, motor and joint states of the measurement ``meas`` stamped ``stamp_ns``."""
