@@ -30,6 +30,7 @@ per-step loop, which stays the path of every other scenario.
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -197,11 +198,19 @@ class _Loop:
         self.result.message = f"jem_plant would reject the effort at t = {t:.3f} s: {exc}"
 
     def fused_steps(self) -> None:
-        """The run in chunks of the fused C++ loop (see :func:`fused_loop_possible`)."""
+        """The run in chunks of the fused C++ loop (see :func:`fused_loop_possible`).
+
+        Two record buffers: while this thread encodes and writes chunk i, a worker thread
+        runs chunk i + 1 (``run_closed_loop`` releases the GIL), so with a second core the
+        bag costs little more than the loop. The plant and the controller are used by one
+        thread at a time: chunk i + 1 starts once chunk i's torque, step count and switch
+        events have been read.
+        """
         import jem_core
         from jem_controller.controller import Controller
 
         setup, result = self.setup, self.result
+        n_states = setup.n_states
         inner = self.plant._plant  # the FlexibleJointPlant of the released BrakedArm
         plant_core = inner._core
         # The controller starts at the first measured state: the plant state (no noise).
@@ -209,49 +218,67 @@ class _Loop:
         self.controller = Controller(self.model, self.config, self.plant.q)
         core = self.controller._core
         chunk = ChunkMessages(self.step_messages)
-        record = np.empty((CHUNK_STEPS, jem_core.RECORD_SIZE))
-        flags = np.empty(CHUNK_STEPS, dtype=np.int32)
+        buffers = [
+            (np.empty((CHUNK_STEPS, jem_core.RECORD_SIZE)), np.empty(CHUNK_STEPS, dtype=np.int32))
+            for _ in range(2)
+        ]
         tau = np.array(self.tau, dtype=np.float64)  # applied torque, updated in place
         limit = np.asarray(setup.config.plant.torque_limit, dtype=np.float64)
         tau_cols = chunk.columns["tau"]
-        k = 0
-        while k < setup.n_states:
-            before = plant_core.steps
-            n, stop = jem_core.run_closed_loop(
+
+        def launch(k: int, buffer: int) -> Future:
+            record, flags = buffers[buffer]
+            n = min(CHUNK_STEPS, n_states - k)
+            return pool.submit(
+                jem_core.run_closed_loop,
                 plant_core,
                 core,
                 tau,
                 limit,
                 k,
-                setup.n_states,
+                n_states,
                 setup.dt_ns,
                 self.first_ns,
                 record,
                 flags,
-                min(CHUNK_STEPS, setup.n_states - k),
+                n,
             )
-            inner.steps += plant_core.steps - before  # the wrapper's step count stays true
-            self.tau = tau.copy()
-            result.steps += n
-            self._write_chunk(chunk, k, record[:n], flags[:n], stop == _DIVERGED)
-            k += n
-            if stop == _COUNT:
-                if self.progress is not None:
-                    self.progress((k - 1) * setup.dt_ns * 1e-9, setup.end_time_s)
-                continue
-            t = step_time_s((k - 1) * setup.dt_ns, self.first_ns)
-            if stop == _DIVERGED:
-                result.outcome, result.diverged_at = "diverged", t
-            elif stop == _REFUSED:  # the plant node's own check gives the message
-                try:
-                    setup.applied_tau(record[n - 1, tau_cols].copy())
-                except ConversionError as exc:
-                    self._refused(t, exc)
-                else:
-                    raise RuntimeError("closed loop: refused an effort that applied_tau takes")
-            elif stop == _NONFINITE:  # the per-step path raises what the controller raises
-                self.python_steps(k)
-            return
+
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="jem_closed_loop") as pool:
+            k, buffer, seen = 0, 0, plant_core.steps
+            pending = launch(k, buffer)
+            while True:
+                n, stop = pending.result()
+                inner.steps += plant_core.steps - seen  # the wrapper's step count stays true
+                seen = plant_core.steps
+                self.tau = tau.copy()
+                self._sync_events()
+                record, flags = buffers[buffer]
+                k0, k = k, k + n
+                result.steps += n
+                if stop == _COUNT and k < n_states:
+                    buffer ^= 1
+                    pending = launch(k, buffer)
+                self._write_chunk(chunk, k0, record[:n], flags[:n], stop == _DIVERGED)
+                if stop == _COUNT:
+                    if self.progress is not None:
+                        self.progress((k - 1) * setup.dt_ns * 1e-9, setup.end_time_s)
+                    if k < n_states:
+                        continue
+                    return
+                t = step_time_s((k - 1) * setup.dt_ns, self.first_ns)
+                if stop == _DIVERGED:
+                    result.outcome, result.diverged_at = "diverged", t
+                elif stop == _REFUSED:  # the plant node's own check gives the message
+                    try:
+                        setup.applied_tau(record[n - 1, tau_cols].copy())
+                    except ConversionError as exc:
+                        self._refused(t, exc)
+                    else:
+                        raise RuntimeError("closed loop: refused an effort applied_tau takes")
+                elif stop == _NONFINITE:  # the per-step path raises what the controller raises
+                    self.python_steps(k)
+                return
 
     def _write_chunk(
         self, chunk: ChunkMessages, k0: int, record: np.ndarray, flags: np.ndarray, diverged: bool
@@ -272,7 +299,6 @@ class _Loop:
                 msg = String(data=mode_name(Mode(int(modes[i]))))
                 extras[int(i)] = [(mode_topic, cdr.serialize(msg))]
         self.mode = Mode(int(modes[-1]))
-        self._sync_events()
         if diverged:
             stamp_ns = int(stamps[-1])
             t = step_time_s(stamp_ns, self.first_ns)

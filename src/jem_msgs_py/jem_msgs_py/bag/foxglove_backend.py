@@ -41,6 +41,9 @@ class FoxgloveBackend:
     name = "foxglove"
     channels_on_first_message = True  # channel ids in first-message order
     keeps_publish_time = False
+    # A channel handle is a callable (data, log_time) and the SDK numbers the messages of a
+    # channel itself (from 1, as ours): BagWriter.write_batch calls the handles directly.
+    direct_log = True
 
     def __init__(self, path: Path, *, profile: str, chunk_size: int, compression: str) -> None:
         import foxglove

@@ -302,19 +302,33 @@ class BagWriter:
         if min(times) < 0:
             raise BagError(f"negative log time {min(times)} ns")
         channels = list(map(self._channels.__getitem__, topics))
-        send, sequence = self._backend.write, self._sequence
+        sequence = self._sequence
+        direct = getattr(self._backend, "direct_log", False)  # it numbers the messages itself
         written = 0
         try:
-            for topic, channel, payload, log_ns in zip(topics, channels, data, times, strict=True):
-                seq = sequence[topic] = sequence[topic] + 1
-                send(channel, payload, log_ns, log_ns, seq & 0xFFFFFFFF)
-                written += 1
+            if direct:
+                # written: the messages before the one being sent (all, after the loop)
+                for written, (log, payload, log_ns) in enumerate(  # noqa: B007
+                    zip(channels, data, times, strict=True)
+                ):
+                    log(payload, log_ns)
+                written = len(topics)
+            else:
+                send = self._backend.write
+                for topic, channel, payload, log_ns in zip(
+                    topics, channels, data, times, strict=True
+                ):
+                    seq = sequence[topic] = sequence[topic] + 1
+                    send(channel, payload, log_ns, log_ns, seq & 0xFFFFFFFF)
+                    written += 1
         except OSError as exc:
             raise BagError(f"{self.mcap_path}: write failed: {_reason(exc)}") from None
         finally:
             if written:
                 done = topics if written == len(topics) else topics[:written]
                 for topic, n in Counter(done).items():  # in the order of first appearance
+                    if direct:
+                        sequence[topic] += n
                     info = self._topics[topic]
                     if info.message_count == 0:
                         self._first_written.append(topic)
