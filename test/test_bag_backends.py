@@ -154,3 +154,36 @@ def test_write_many_is_write_at_one_log_time(tmp_path: Path, backend: str) -> No
             bags.append((reader.topics(), reader.duration_ns, sorted(reader.messages())))
     assert bags[0] == bags[1]
     assert len(bags[0][2]) == 2 * len(step) and bags[0][1] == 1_000_000
+
+
+@pytest.mark.parametrize("backend", ["python", "foxglove"])
+def test_write_batch_is_write_in_order(tmp_path: Path, backend: str) -> None:
+    """Records in file order (topic, log time, sequence, payload), the topics' order and
+    counts: a batch over several log times gives what one write per message gives."""
+    steps = range(5, 40)
+    bags = []
+    for name in ("batch", "one"):
+        with BagWriter(tmp_path, name, backend=backend, chunk_size=4096) as writer:
+            for topic, msg_type, _ in reversed(PAYLOADS[0]):  # declared in another order
+                writer.add_topic(topic, msg_type, qos.STATE_QOS)
+            items = [(t, d, k * 1_000_000) for k in steps for t, _, d in PAYLOADS[k]]
+            if name == "batch":
+                with pytest.raises(BagError, match="add_topic"):
+                    writer.write_batch(["/nope"], [b""], [0])
+                with pytest.raises(BagError, match="negative"):
+                    writer.write_batch([items[0][0]], [items[0][1]], [-1])
+                half = len(items) // 2
+                for part in (items[:half], items[half:]):
+                    writer.write_batch(*(list(x) for x in zip(*part, strict=True)))
+            else:
+                for topic, data, ns in items:
+                    writer.write(topic, data, ns)
+        found: list = []
+        result = scan(writer.bag_dir, on_message=found.append)
+        names = {cid: ch.topic for cid, ch in result.channels.items()}
+        records = [(names[m.channel_id], m.log_time, m.sequence, bytes(m.data)) for m in found]
+        info = writer.metadata()
+        del info["relative_file_paths"], info["files"]  # they name the bag
+        bags.append((info, records))
+    assert bags[0] == bags[1]
+    assert len(bags[0][1]) == sum(len(PAYLOADS[k]) for k in steps)
