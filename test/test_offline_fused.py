@@ -154,3 +154,25 @@ def test_noisy_sensors_keep_the_per_step_loop(tmp_path: Path) -> None:
         run_offline(scenario, tmp_path / "a", setup=setup, config=config, fused=True)
     result = run_offline(scenario, tmp_path / "b", setup=setup, config=config)
     assert result.outcome == "completed" and result.steps == 51
+
+
+def test_the_controller_after_fused_chunks_is_the_per_step_one(tmp_path: Path, monkeypatch) -> None:
+    """Switch events and the last step's quantities of the controller a fused run leaves
+    behind are those of a per-step run (the wrapper is kept in step with its C++ core)."""
+    from jem_controller import controller as controller_module
+
+    made: list[Any] = []
+
+    class Kept(controller_module.Controller):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(controller_module, "Controller", Kept)
+    per_step, fused = _both_ways(load_scenario(SCENARIOS / "sim4.yaml"), 8.1, tmp_path)
+    _assert_same(per_step, fused)
+    a, b = made
+    assert [str(e) for e in a.events] == [str(e) for e in b.events] and len(b.events) == 1
+    qa, qb = a.last_quantities, b.last_quantities
+    assert np.array_equal(qa.q, qb.q) and np.array_equal(qa.v, qb.v)
+    assert np.array_equal(qa.H_Mm, qb.H_Mm)

@@ -224,7 +224,7 @@ class _Loop:
         ]
         tau = np.array(self.tau, dtype=np.float64)  # applied torque, updated in place
         limit = np.asarray(setup.config.plant.torque_limit, dtype=np.float64)
-        tau_cols = chunk.columns["tau"]
+        tau_cols, q_cols, v_cols = (chunk.columns[c] for c in ("tau", "q", "v"))
 
         def launch(k: int, buffer: int) -> Future:
             record, flags = buffers[buffer]
@@ -254,6 +254,9 @@ class _Loop:
                 self.tau = tau.copy()
                 self._sync_events()
                 record, flags = buffers[buffer]
+                if n:  # the state of the last step, for Controller.last_quantities on demand
+                    last = record[n - 1]
+                    self.controller._last_state = (last[q_cols].copy(), last[v_cols].copy())
                 k0, k = k, k + n
                 result.steps += n
                 if stop == _COUNT and k < n_states:
