@@ -57,7 +57,7 @@ def test_offline_bench_smoke(name: str, figure: str) -> None:
 @pytest.mark.ros
 def test_run_all_smoke_writes_every_figure(tmp_path: Path, ros_domain: int) -> None:
     """``make bench`` end to end: every bench loads and runs, every figure is filled."""
-    committed = BENCH / "results.json"  # the real run's figures (git-ignored), if any
+    committed = BENCH / "results.json"  # the committed figures of the last real run
     before = committed.read_bytes() if committed.exists() else None
     out = tmp_path / "results.json"
     _run(BENCH / "run_all.py", "--smoke", "--out", str(out), env=ros_env(ros_domain))
@@ -65,9 +65,13 @@ def test_run_all_smoke_writes_every_figure(tmp_path: Path, ros_domain: int) -> N
     assert results["smoke"] is True
     errors = {k: v["error"] for k, v in results.items() if isinstance(v, dict) and "error" in v}
     assert not errors
+    # Every target has its figure; the others are context: the Python reference's step
+    # times measured beside the compiled ones, the jitter maximum, the recorder's rate.
     assert set(results["figures"]) == set(results["targets"]) | {
         "realtime_jitter_max_us",
         "recorder_msgs_per_s",
+        "controller_step_us_reference",
+        "plant_step_us_reference",
     }
     assert all(v is not None for v in results["figures"].values()), results["figures"]
     assert (committed.read_bytes() if committed.exists() else None) == before
