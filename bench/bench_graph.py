@@ -18,6 +18,12 @@ user runs them:
   sample minus the first one 5 s after the plant started (start-up allocations excluded).
 
     python bench/bench_graph.py [--realtime-s 20] [--rss-minutes 10] [--smoke]
+    python bench/bench_graph.py --realtime-only --realtime-s 40 --reference   # Sim 2 whole
+
+The realtime figures also give the share of states answered in their own cycle (the
+plant's ``on_time`` over its states), the controller's answered and skipped counts, and
+the run's summary (completed, end-effector errors); ``--reference`` adds the errors of
+the same run offline (bitwise the lockstep run's) to compare with.
 
 ``--rss-minutes 10`` makes the realtime run the issue's 10-minute memory test.
 ``--smoke`` runs the same code for a fraction of a second of lockstep and 2 s of
@@ -45,11 +51,18 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "params" / "scenarios" / "sim2.yaml"
 BIN = Path(sys.executable).parent
 PLANT_STATUS = "jem_plant: plant"
+CONTROLLER_STATUS = "jem_controller"
 # What the realtime plant publishes per cycle (/clock only in lockstep: realtime runs on
 # the wall clock).
 PLANT_TOPICS = ("/jem/joint_states", "/jem/motor_states")
 # ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
 SMOKE = {"realtime_s": 2.0, "lockstep_s": (0.1, 0.3), "warmup_s": 0.0, "sample_s": 0.25}
+
+
+def _domain() -> int:
+    """``ROS_DOMAIN_ID`` when set (a domain of one's own on a shared host), else a random one."""
+    given = os.environ.get("ROS_DOMAIN_ID", "")
+    return int(given) if given.isdigit() else random.SystemRandom().randrange(1, 200)
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -63,15 +76,52 @@ def _env(domain: int) -> dict[str, str]:
 
 
 def _bag_figures(bag: Path) -> dict:
-    """Message counts per topic and the plant's last diagnostics values of a bag."""
+    """Message counts per topic, the plant's and the controller's last diagnostics values."""
     with BagReader(bag) as reader:
         counts = {name: t.message_count for name, t in reader.topics().items()}
         plant: dict[str, str] = {}
+        controller: dict[str, str] = {}
         for m in reader.decoded(["/diagnostics"]):
             values = status_values(m.message, PLANT_STATUS)
             if values:
                 plant = values
-    return {"counts": counts, "plant": plant}
+            values = status_values(m.message, CONTROLLER_STATUS)
+            if values and "answered" in values:
+                controller = values
+    return {"counts": counts, "plant": plant, "controller": controller}
+
+
+def _summary(bag: Path, end_time_s: float) -> dict:
+    """``summary.json``'s figures of a Sim 2 bag (the runner's own code)."""
+    from jem_controller.runner.summary import collect_bag, summarize
+
+    return summarize(
+        collect_bag(bag),
+        scenario="sim2",
+        law="vsc",
+        path_length_m=1.0,
+        end_time_s=end_time_s,
+        dt_s=1e-3,
+        wall_s=end_time_s,
+    )
+
+
+def offline_reference(end_time_s: float, env: dict[str, str]) -> dict:
+    """The end-effector errors of Sim 2 run offline for ``end_time_s``: bitwise the
+    lockstep run's (``test/test_sim_equivalence.py``), without starting the graph."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "offline"
+        args = [str(BIN / "jem_sim"), "run", str(SCENARIO), "--out", str(out), "--offline"]
+        args += ["--end-time", f"{end_time_s:g}", "--quiet"]
+        proc = subprocess.run(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        if proc.returncode != 0:
+            raise RuntimeError(f"jem_sim --offline exited {proc.returncode}")
+        s = _summary(out, end_time_s)
+    return {
+        "lockstep_completed": s["completed"],
+        "lockstep_max_ee_pos_error_m": s["max_ee_pos_error_m"],
+        "lockstep_max_ee_ori_error_rad": s["max_ee_ori_error_rad"],
+    }
 
 
 def _lockstep_run(end_time_s: float, out: Path, env: dict[str, str]) -> tuple[float, dict]:
@@ -178,7 +228,8 @@ def run_realtime_nodes(
 
 
 def realtime(domain: int, seconds: float, warmup_s: float = 5.0, sample_s: float = 1.0) -> dict:
-    """Jitter, late efforts, bag loss and RSS growth of a realtime run of Sim 2."""
+    """Answers in their own cycle, jitter, late efforts, bag loss, RSS growth, and the
+    run's summary (completion, end-effector error) of a realtime run of Sim 2."""
     env = _env(domain)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "realtime"
@@ -206,7 +257,10 @@ def realtime(domain: int, seconds: float, warmup_s: float = 5.0, sample_s: float
             raise RuntimeError(f"jem_recorder exited {run.exit_codes['jem_recorder']}")
         rss = run.rss
         figures = _bag_figures(bag)
-    p = figures["plant"]
+        # The realtime controller's time starts at its first answer, up to ~1 ms after the
+        # plant's: allow 5 ms at the end.
+        summary = _summary(bag, seconds - 5e-3)
+    p, c = figures["plant"], figures["controller"]
     if not p:
         raise RuntimeError("no plant diagnostics in the bag")
     steps = max(int(p["steps"]), 1)
@@ -215,8 +269,18 @@ def realtime(domain: int, seconds: float, warmup_s: float = 5.0, sample_s: float
     for name, samples in rss.items():
         after = [mb for t, mb in samples if t >= warmup_s]
         growth[name] = after[-1] - after[0] if len(after) >= 2 else None
+    states = max(published - 1, 1)  # the last state has no next cycle to be answered in
     return {
         "realtime_seconds": seconds,
+        # Efforts the plant took before its next state went out (plant counter on_time).
+        "answered_in_cycle_fraction": int(p["on_time"]) / states if "on_time" in p else None,
+        "controller_answered": int(c["answered"]) if c else None,
+        "controller_skipped": int(c["skipped"]) if c else None,
+        "controller_exit": run.died.get("jem_controller", run.exit_codes.get("jem_controller")),
+        "completed": bool(summary["completed"]),
+        "diverged_at": summary["diverged_at"],
+        "max_ee_pos_error_m": summary["max_ee_pos_error_m"],
+        "max_ee_ori_error_rad": summary["max_ee_ori_error_rad"],
         "realtime_jitter_p99_us": float(p["cycle_late_p99_us"]),
         "realtime_jitter_max_us": float(p["cycle_late_max_us"]),
         "late_effort_fraction": int(p["late"]) / steps,
@@ -239,7 +303,7 @@ def run(
     sample_s: float = 1.0,
 ) -> dict:
     """The lockstep figures (runs of ``lockstep_s`` [s]) and the realtime ones."""
-    domain = random.SystemRandom().randrange(1, 200)
+    domain = _domain()
     return {
         **lockstep(domain, *lockstep_s),
         **realtime(domain, realtime_s, warmup_s, sample_s),
@@ -252,6 +316,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rss-minutes", type=float, default=None, help="realtime run of N minutes")
     ap.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
     ap.add_argument("--smoke", action="store_true", help="a short run that only checks the code")
+    ap.add_argument(
+        "--reference",
+        action="store_true",
+        help="also run Sim 2 offline for as long (= lockstep, bit for bit): its EE errors",
+    )
     args = ap.parse_args(argv)
     seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
     kwargs: dict[str, Any] = {}
@@ -263,11 +332,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         if args.realtime_only:
-            domain = random.SystemRandom().randrange(1, 200)
             kwargs.pop("lockstep_s", None)
-            figures = realtime(domain, seconds, **kwargs)
+            figures = realtime(_domain(), seconds, **kwargs)
         else:
             figures = run(seconds, **kwargs)
+        if args.reference:
+            figures.update(offline_reference(seconds, _env(_domain())))
     except RuntimeError as exc:
         print(f"bench_graph: {exc}", file=sys.stderr)
         return 1

@@ -217,6 +217,22 @@ def test_flood_of_junk_efforts_does_not_stall_the_plant(run_node, params_file, r
     assert rc == 0, plant.stderr()
 
 
+def test_realtime_counts_answers_in_their_own_cycle_and_late_ones(run_node, params_file, ros_peer):
+    """An effort answering the newest state counts ``on_time``, one answering an older
+    state ``late`` (never both). A 10 Hz plant leaves the peer 100 ms to answer."""
+    ctl = FakeController(ros_peer)
+    plant = _start(run_node, params_file, mode="realtime", dt=0.1, effort_timeout_ms=5000.0)
+    assert ros_peer.spin_until(lambda: len(ctl.states) >= 2, 20), plant.stderr()
+    ctl.answer(ctl.states[0].header.stamp)  # an older state than the newest by now
+    status = ctl.wait_status(lambda s: int(s["late"]) >= 1)
+    assert int(status["on_time"]) == 0 and int(status["late"]) == 1
+    ctl.answering = True
+    status = ctl.wait_status(lambda s: int(s["on_time"]) >= 3, timeout=20)
+    assert int(status["on_time"]) + int(status["late"]) <= int(status["efforts_received"])
+    rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
+    assert rc == 0, plant.stderr()
+
+
 def test_realtime_end_time_exits_0(run_node, params_file, ros_peer):
     ctl = FakeController(ros_peer)
     ctl.answering = True

@@ -30,7 +30,8 @@ realtime
     hold) and publishes the states stamped by the ROS clock (and, every
     ``diagnostics_period_s``, the diagnostics). With ``realtime_min_subscribers``
     the first cycle waits for that many readers of both state topics. Counts
-    ``missing`` (a cycle without a new effort), ``late`` (an
+    ``missing`` (a cycle without a new effort), ``on_time`` (an effort answering the
+    newest state published, i.e. in that state's own cycle), ``late`` (an
     effort answering an older state than the newest one published) and
     ``overruns`` (a cycle started more than one period late), and the wake-up
     lateness of every cycle (``cycle_late_p99_us``, ``cycle_late_max_us`` in the
@@ -102,6 +103,7 @@ COUNTERS = (
     "efforts_received",
     "efforts_applied",
     *(f"rejected_{r}" for r in REJECT_REASONS),
+    "on_time",
     "late",
     "missing",
     "overruns",
@@ -206,6 +208,8 @@ class PlantNode(Node):
             return
         if stamp_ns < self._last_stamp_ns:
             self.counters.add("late")
+        elif stamp_ns == self._last_stamp_ns:  # taken before the next state went out
+            self.counters.add("on_time")
         self._latest = _Effort(tau, stamp_ns, rx_ns)
         self._fresh += 1
 
