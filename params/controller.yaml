@@ -35,5 +35,6 @@ jem_controller:
     state_timeout_ms: 500.0       # [ms] wall time without a state -> stop commanding (WARN)
     wait_for_subscribers: 0       # hold the first state until each output has N subscribers
     answer_states: latest         # latest: skip superseded states (realtime) | every (replay)
+    pose_rate_hz: 100.0           # [Hz] ee_pose, ee_pose_desired, momentum; 0: every answer
     realtime_priority: 0          # SCHED_FIFO 1..99 (CAP_SYS_NICE or ulimit -r); 0: normal
     cpu_affinity: [-1]            # CPU ids of the control thread, e.g. [1]; [-1]: no change

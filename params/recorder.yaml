@@ -10,7 +10,7 @@ jem_recorder:
     discovery_period_s: 0.5    # [s]
     time_source: header        # header: sim time from the stamps; receive: wall clock
     stamp_topics: ["/clock", "/jem/**"]   # whose stamps are log times (diagnostics: node clocks)
-    stamp_pairs: ["/jem/controller/status=/jem/controller/ee_pose"]   # n-th status at n-th pose stamp
+    stamp_pairs: ["/jem/controller/status=/jem/effort_command"]   # n-th status at n-th effort stamp
     flush_period_s: 0.25       # [s] a SIGKILL loses at most this much
     chunk_size: 1048576        # [bytes]
     compression: zstd

@@ -204,15 +204,22 @@ def test_answers_each_state_exactly_as_the_library(run_node, ros_peer, params_fi
         assert list(msg.name) == list(topics.ACTIVE_JOINT_NAMES)
         assert not msg.position and not msg.velocity
         assert np.array_equal(np.array(msg.effort), out.tau)  # bit for bit
-    for k, (pose, st) in enumerate(zip(plant.poses, plant.status, strict=True)):
-        assert pose.header.frame_id == topics.BASE_FRAME
-        assert stamp_to_ns(pose.header.stamp) == k * DT_NS
+    for k, st in enumerate(plant.status):  # status: every answer
         assert len(st.data) == status.SIZE
         assert st.data[status.SIM_TIME] == pytest.approx(k * 1e-3, abs=1e-12)
         assert st.data[status.MODE] == float(status.Mode.VSC)
         assert st.data[status.DIVERGED] == 0.0
     assert np.array_equal(np.array(plant.status[-1].data), expected[-1].status)
-    assert len(plant.desired) == len(plant.momentum) == len(states)
+    # Poses and momentum at pose_rate_hz (100 Hz by default): every 10th state of 1 ms.
+    pose_ks = [0, 10, 20]
+    assert ros_peer.spin_until(lambda: len(plant.momentum) >= len(pose_ks), 5)
+    ros_peer.spin_for(0.2)
+    for pose, k in zip(plant.poses, pose_ks, strict=True):
+        assert pose.header.frame_id == topics.BASE_FRAME
+        assert stamp_to_ns(pose.header.stamp) == k * DT_NS
+        assert pose.pose.position.z == expected[k].ee_position[2]
+    assert [stamp_to_ns(m.header.stamp) for m in plant.desired] == [k * DT_NS for k in pose_ks]
+    assert [m.vector.z for m in plant.momentum] == [expected[k].momentum[2] for k in pose_ks]
 
     # The mode topic is latched: a subscriber that comes late still learns the law.
     modes = ros_peer.subscribe(String, _t(topics.MODE), qos.MODE_QOS)

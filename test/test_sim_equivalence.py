@@ -82,3 +82,12 @@ def test_offline_and_lockstep_runs_are_bitwise_equal(tmp_path: Path, ros_domain:
     assert types_a == types_b
     del counts_a[topics.DIAGNOSTICS], counts_b[topics.DIAGNOSTICS]
     assert counts_a == counts_b
+
+    # The unstamped status is logged at the stamp of the state it answers in both (the
+    # recorder pairs it with the effort, published with every answer like the status).
+    status_topic = topics.resolve(topics.STATUS)
+    log_times = {}
+    for mode, bag in runs.items():
+        with BagReader(bag) as reader:
+            log_times[mode] = [log for _, _, log in reader.decoded([status_topic])]
+    assert sorted(log_times["ros"]) == log_times["offline"] == [k * 1_000_000 for k in range(STEPS)]

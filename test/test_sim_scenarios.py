@@ -131,16 +131,10 @@ def test_sim4_auto_through_the_ros_graph(tmp_path: Path, ros_domain: int) -> Non
         "summary.json",
     ]
     counts = _counts(out)
-    for topic in (
-        topics.JOINT_STATES,
-        topics.MOTOR_STATES,
-        topics.EFFORT_COMMAND,
-        topics.EE_POSE,
-        topics.EE_POSE_DESIRED,
-        topics.MOMENTUM,
-        topics.STATUS,
-    ):
+    for topic in (topics.JOINT_STATES, topics.MOTOR_STATES, topics.EFFORT_COMMAND, topics.STATUS):
         assert counts[topics.resolve(topic)] == END_STEPS, (topic, counts)
+    for topic in (topics.EE_POSE, topics.EE_POSE_DESIRED, topics.MOMENTUM):  # at 100 Hz
+        assert counts[topics.resolve(topic)] == (END_STEPS - 1) // 10 + 1, (topic, counts)
     assert counts[topics.CLOCK] == END_STEPS
     with BagReader(out) as reader:
         modes = [m.data for _, m, _ in reader.decoded([topics.resolve(topics.MODE)])]

@@ -114,9 +114,11 @@ def test_offline_bag_is_in_log_time_order(tmp_path) -> None:
     log_times: list[int] = []
     found = scan(tmp_path / "run", on_message=lambda m: log_times.append(m.log_time))
     assert found.complete and found.error is None
-    assert len(log_times) == found.message_count > 8 * 200
+    # Per state: clock, two states, effort, status; poses and momentum at 100 Hz (21 of each).
+    assert len(log_times) == found.message_count >= 5 * 201 + 3 * 21
     assert all(a <= b for a, b in itertools.pairwise(log_times))
     with BagReader(tmp_path / "run") as reader:
         counts = {t: i.message_count for t, i in reader.topics().items()}
     assert set(counts) == set(recorded_topics(scenario.recorder))
     assert counts[topics.DIAGNOSTICS] == 0 and counts[topics.resolve(topics.STATUS)] == 201
+    assert counts[topics.resolve(topics.EE_POSE)] == counts[topics.resolve(topics.MOMENTUM)] == 21

@@ -10,11 +10,20 @@ the newest complete state and counts the older ones as skipped (a realtime plant
 no stale answers); ``every`` answers each state in stamp order (open-loop replay).
 In lockstep only one state is ever pending, so both give the same answers.
 
-- ``/jem/effort_command`` (JointState j4..j12, effort only [N m]);
-- ``/jem/controller/ee_pose``, ``ee_pose_desired`` (PoseStamped, frame ``jem_base``);
-- ``/jem/controller/momentum`` (Vector3Stamped, mini-arm linear momentum [kg m/s]);
-- ``/jem/controller/status`` (Float64MultiArray, layout in ``jem_msgs_py.status``);
+- ``/jem/effort_command`` (JointState j4..j12, effort only [N m]), every answer;
+- ``/jem/controller/status`` (Float64MultiArray, layout in ``jem_msgs_py.status``), every
+  answer;
+- ``/jem/controller/ee_pose``, ``ee_pose_desired`` (PoseStamped, frame ``jem_base``) and
+  ``/jem/controller/momentum`` (Vector3Stamped, mini-arm linear momentum [kg m/s]) at
+  ``pose_rate_hz`` of sim time (:class:`jem_controller.answer_wire.PoseSchedule`), and
+  with the divergent answer;
 - ``/jem/controller/mode`` (String, latched) when the law changes; every switch is logged.
+
+The answers are encoded straight to CDR (:mod:`jem_controller.answer_wire`) and published
+as bytes. One thread does everything and no executor runs: it takes the samples waiting
+on the state subscriptions, answers, and blocks in one reused wait set until the next
+sample (:meth:`ControllerNode.spin`), running the stale-state check and the health
+diagnostics from the same loop.
 
 Failure handling:
 
@@ -54,6 +63,7 @@ from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
+from jem_controller.answer_wire import AnswerEncoder
 from jem_controller.controller import Controller
 from jem_controller.controller_params import SPECS, build_config
 from jem_msgs_py import qos, status, topics
@@ -71,7 +81,7 @@ from jem_msgs_py.convert import (
 from jem_msgs_py.params import declare_parameters, node_main
 from jem_msgs_py.rt_sched import apply as apply_rt_sched
 from jem_msgs_py.rt_sched import settings_from as rt_settings_from
-from jem_msgs_py.take import take_pending
+from jem_msgs_py.take import SubscriptionWaiter, take_pending
 
 EXIT_DIVERGED = 3
 DESCRIPTION = (
@@ -79,6 +89,8 @@ DESCRIPTION = (
     "switching; answers each /jem/joint_states with /jem/effort_command (exit 3 on divergence)."
 )
 PENDING_LIMIT = 64  # unpaired states kept while waiting for their partner
+HEALTH_PERIOD_S = 1.0  # [s] the health diagnostics
+HOLD_RECHECK_S = 0.01  # [s] subscriber check while a first state is held
 
 
 def step_time_s(stamp_ns: int, first_ns: int) -> float:
@@ -89,9 +101,10 @@ def step_time_s(stamp_ns: int, first_ns: int) -> float:
 def output_messages(stamp_ns: int, out: Any) -> list[tuple[str, Any]]:
     """Messages that answer the state stamped ``stamp_ns`` (relative topic names, in order).
 
-    Each message built anew: the reference construction. The node and the offline runner
-    use :class:`OutputMessages`, which refills one message per topic and gives these
-    messages field for field (``test/test_output_messages.py``).
+    Each message built anew: the reference construction, every topic. The node and the
+    offline runner publish :class:`jem_controller.answer_wire.AnswerEncoder`'s bytes,
+    which tests check against :class:`OutputMessages`, and that against these messages
+    field for field (``test/test_output_messages.py``).
     The effort is left out when the step diverged: a divergent torque is never commanded.
     """
     stamp = ns_to_stamp(stamp_ns)
@@ -128,7 +141,8 @@ def _set_stamp(header: Any, stamp_ns: int) -> None:
 
 
 class OutputMessages:
-    """:func:`output_messages` without building five messages per step.
+    """:func:`output_messages` without building five messages per step (a reference for
+    the CDR encoder; the node publishes that one's bytes).
 
     Holds one message per output topic, made once by the same constructors, and refills
     the fields that change (stamp, values) at each call; the messages equal, field for
@@ -228,26 +242,23 @@ class ControllerNode:
         self.mode_pub = n.create_publisher(String, topics.MODE, qos.MODE_QOS)
         self.diag_pub = n.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
         self.latest_only = self.values["answer_states"] == "latest"
+        # No executor calls these subscriptions back: the loop takes their samples.
         self._joint_sub = n.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, qos.STATE_QOS
+            JointState, topics.JOINT_STATES, _not_called, qos.STATE_QOS
         )
         self.use_motor = bool(self.values["use_motor_states"])
         self._motor_sub = None
         if self.use_motor:
             self._motor_sub = n.create_subscription(
-                JointState, topics.MOTOR_STATES, self._on_motor_state, qos.STATE_QOS
+                JointState, topics.MOTOR_STATES, _not_called, qos.STATE_QOS
             )
         self.timeout_s = self.values["state_timeout_ms"] * 1e-3
-        n.create_timer(min(self.timeout_s / 4.0, 0.25), self._check_stale)
-        n.create_timer(1.0, self._publish_health)
+        self.stale_period_s = min(self.timeout_s / 4.0, 0.25)
         self.wait_for = int(self.values["wait_for_subscribers"])
         self.outputs_ready = self.wait_for == 0
-        self._hold_timer = None
-        if not self.outputs_ready:  # re-checks the subscribers while a first state is held
-            self._hold_timer = n.create_timer(0.01, self._drain)
 
         self.controller: Any = None
-        self._outputs = OutputMessages()  # refilled per answer, published at once
+        self._encoder = AnswerEncoder(self.values["pose_rate_hz"])  # CDR, published as bytes
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         self.mode: status.Mode | None = None
@@ -272,18 +283,22 @@ class ControllerNode:
         if self.rejected == 1 or self.rejected % 100 == 0:
             self.log.warn(f"rejected {topic} message ({exc.reason}: {exc}); {self.rejected} so far")
 
-    def _pending(self, sub: Any, first: JointState) -> list[JointState]:
-        """``first`` and, with ``answer_states: latest``, every message still queued on
-        ``sub``: the executor hands over one message per wake-up, so a controller that
-        fell behind would otherwise answer its backlog, each answer staler than the last."""
-        if not self.latest_only:
-            return [first]
-        return [first, *(msg for msg, _ in take_pending(sub, PENDING_LIMIT - 1))]
+    def poll(self) -> None:
+        """Take what waits on the state subscriptions, then answer (:meth:`_drain`).
 
-    def _on_joint_state(self, first: JointState) -> None:
+        Motor states first: the plant publishes state k's motor state before its joint
+        state, so a joint state taken here mostly finds its partner already taken. With
+        ``answer_states: latest`` the whole queue is taken (a controller that fell behind
+        sees its backlog at once and answers only the newest state); with ``every`` at most
+        ``PENDING_LIMIT`` per topic and pass, answered in stamp order.
+        """
         if self.exit_code is not None:
             return
-        for msg in self._pending(self._joint_sub, first):
+        limit = None if self.latest_only else PENDING_LIMIT
+        if self._motor_sub is not None:
+            for msg, _ in take_pending(self._motor_sub, limit):
+                self._take_motor_state(msg)
+        for msg, _ in take_pending(self._joint_sub, limit):
             self._take_joint_state(msg)
         self._drain()
 
@@ -303,22 +318,18 @@ class ControllerNode:
         stamp = stamp_to_ns(msg.header.stamp)
         self.states[stamp] = (q, v)
 
-    def _on_motor_state(self, first: JointState) -> None:
-        if self.exit_code is not None:
+    def _take_motor_state(self, msg: JointState) -> None:
+        try:
+            qm, _, _ = joint_state_arrays(
+                msg, topics.JOINT_NAMES, allow_missing_velocity=True, allow_missing_effort=True
+            )
+        except ConversionError as exc:
+            self._reject(topics.MOTOR_STATES, exc)
             return
-        for msg in self._pending(self._motor_sub, first):
-            try:
-                qm, _, _ = joint_state_arrays(
-                    msg, topics.JOINT_NAMES, allow_missing_velocity=True, allow_missing_effort=True
-                )
-            except ConversionError as exc:
-                self._reject(topics.MOTOR_STATES, exc)
-                continue
-            self.motors[stamp_to_ns(msg.header.stamp)] = qm
-        self._drain()
+        self.motors[stamp_to_ns(msg.header.stamp)] = qm
 
     def _outputs_matched(self) -> bool:
-        """Every 1 kHz output has ``wait_for`` subscribers (the effort one more)."""
+        """Every answer topic has ``wait_for`` subscribers (the effort one more)."""
         if not self.outputs_ready:
             need = {t: self.wait_for for t in self.pub}
             need[topics.EFFORT_COMMAND] += 1
@@ -328,8 +339,6 @@ class ControllerNode:
             if self.outputs_ready:
                 self.log.info(f"outputs matched ({self.wait_for} subscriber(s) each)")
                 self.last_state_wall = time.monotonic()  # the hold was not a stale state
-                if self._hold_timer is not None:
-                    self._hold_timer.cancel()
         return self.outputs_ready
 
     def _drain(self) -> None:
@@ -388,8 +397,8 @@ class ControllerNode:
         self.last_ns = stamp
         t = step_time_s(stamp, self.first_ns)  # type: ignore[arg-type]
         out = self.controller.step(t, q, v, q_motor)
-        for topic, msg in self._outputs(stamp, out):
-            self.pub[topic].publish(msg)
+        for topic, data in self._encoder.encode(stamp, out):
+            self.pub[topic].publish(data)  # bytes: rclpy publishes them as they are
         self.answered += 1
         if out.mode != self.mode:
             self._announce_mode(out, t)
@@ -413,7 +422,41 @@ class ControllerNode:
         self.diag_pub.publish(diagnostic(stamp, 2, reason, {"t_s": f"{t:.3f}"}))
         self.exit_code = EXIT_DIVERGED
 
-    # -- timers ---------------------------------------------------------------------------
+    # -- the loop -------------------------------------------------------------------------
+
+    def spin(self) -> None:
+        """Take and answer states until the context shuts down (SIGINT) or a divergence.
+
+        No executor: between passes the thread blocks in one reused wait set on the state
+        subscriptions (:class:`jem_msgs_py.take.SubscriptionWaiter`), so an idle node burns
+        no CPU and a state wakes it at once; the stale-state check and the health
+        diagnostics run from here on their periods, and a held first state
+        (``wait_for_subscribers``) is re-checked every ``HOLD_RECHECK_S``.
+        """
+        subs = [s for s in (self._motor_sub, self._joint_sub) if s is not None]
+        waiter = SubscriptionWaiter(self.node.context, subs)
+        now = time.monotonic()
+        next_stale, next_health = now + self.stale_period_s, now + HEALTH_PERIOD_S
+        try:
+            while self.node.context.ok() and self.exit_code is None:
+                self.poll()
+                now = time.monotonic()
+                if now >= next_stale:
+                    self._check_stale()
+                    next_stale = now + self.stale_period_s
+                if now >= next_health:
+                    self._publish_health()
+                    next_health = now + HEALTH_PERIOD_S
+                if self.exit_code is not None:
+                    break
+                timeout = min(next_stale, next_health) - now
+                if self.states and not self.outputs_ready:
+                    timeout = min(timeout, HOLD_RECHECK_S)
+                waiter.wait(timeout)
+        finally:
+            waiter.destroy()
+
+    # -- periodic -------------------------------------------------------------------------
 
     def _check_stale(self) -> None:
         if self.last_state_wall is None or self.stale or self.exit_code is not None:
@@ -449,23 +492,19 @@ class ControllerNode:
             pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
-def run(options: argparse.Namespace | None, argv: list[str]) -> int:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+def _not_called(_msg: JointState) -> None:  # pragma: no cover (no executor spins)
+    raise AssertionError("the controller's loop takes its messages itself")
 
+
+def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     node = ControllerNode()
-    apply_rt_sched(node.rt, node.log)  # this thread spins and steps; DDS threads stay normal
-    # Not the experimental EventsExecutor: it crashes at shutdown (docs/running.md).
-    executor = SingleThreadedExecutor()
-    executor.add_node(node.node)
+    apply_rt_sched(node.rt, node.log)  # this thread takes and steps; DDS threads stay normal
     try:
-        while rclpy.ok() and node.exit_code is None:
-            executor.spin_once(timeout_sec=0.1)
+        node.spin()
         if node.exit_code is not None:
             node.flush()
         return node.exit_code or 0
     finally:
-        executor.shutdown()
         node.node.destroy_node()
 
 

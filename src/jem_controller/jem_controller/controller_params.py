@@ -29,6 +29,9 @@ from jem_msgs_py.params import ParamError, ParamSpec, validate_value
 from jem_msgs_py.rt_sched import RT_SPECS
 
 ANSWER_POLICIES = ("latest", "every")
+# ee_pose, ee_pose_desired and momentum [Hz]: 100 samples/s draw every figure panel as the
+# 1 kHz series does (docs/interfaces.md, "Rates"); the rest of the answer is at 1 kHz.
+POSE_RATE_HZ = 100.0
 _D = ControllerConfig()
 
 
@@ -237,11 +240,19 @@ SPECS: tuple[ParamSpec, ...] = (
         "wait_for_subscribers",
         "integer",
         0,
-        "before answering the first state, wait until every 1 kHz output has this many "
+        "before answering the first state, wait until every answer topic has this many "
         "matched subscribers (effort_command one more: the plant); 0: answer at once",
         range=(0, 100),
     ),
-    *RT_SPECS,  # for the thread that spins the node and runs the control step
+    ParamSpec(
+        "pose_rate_hz",
+        "double",
+        POSE_RATE_HZ,
+        "rate [Hz of sim time] of ee_pose, ee_pose_desired and momentum (effort_command and "
+        "status answer every state); 0: with every answer",
+        range=(0.0, 1e6),
+    ),
+    *RT_SPECS,  # for the thread that runs the node's loop and the control step
 )
 
 SPEC_BY_NAME = {s.name: s for s in SPECS}

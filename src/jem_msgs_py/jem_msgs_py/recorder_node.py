@@ -50,8 +50,10 @@ from jem_msgs_py.take import take_pending
 
 DEFAULT_TOPICS = ("/jem/**", "/diagnostics", "/clock")
 DEFAULT_STAMP_TOPICS = ("/clock", "/jem/**")  # stamped with sim time in lockstep runs
-# The controller publishes status (unstamped) and ee_pose (stamped) once per answered state.
-DEFAULT_STAMP_PAIRS = (f"{wire.resolve(wire.STATUS)}={wire.resolve(wire.EE_POSE)}",)
+# The controller publishes status (unstamped) and effort_command (stamped) with every
+# answer (ee_pose only at pose_rate_hz); a divergent answer has no effort, its status
+# takes the newest stamp when the bag closes (the divergent state's in lockstep).
+DEFAULT_STAMP_PAIRS = (f"{wire.resolve(wire.STATUS)}={wire.resolve(wire.EFFORT_COMMAND)}",)
 STREAM_DEPTH = wire_qos.STREAM_DEPTH  # [messages] subscription history: 1 s at 1 kHz
 DRAIN_LIMIT = 256  # [messages] taken per topic and pass before other topics get their turn
 POLL_S = 0.002  # [s] sleep after a pass that took nothing

@@ -8,6 +8,7 @@ the queue here, the same ``take_message`` call the executor makes.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 
@@ -23,3 +24,39 @@ def take_pending(sub: Any, limit: int | None = None) -> list[tuple[Any, dict[str
                 break
             samples.append(taken)
     return samples
+
+
+class SubscriptionWaiter:
+    """Block until a sample is waiting on one of ``subs``, a timeout passes, or SIGINT.
+
+    Why not an executor: rclpy's builds a new wait set (and re-enters every entity) on
+    each wake-up, ~190 us here; this one is made once and refilled with the same few
+    handles (a few us), and the thread sleeps in rmw until DDS signals a sample, so an
+    idle loop costs nothing and a sample wakes it within tens of us (measured in
+    ``docs/performance.md``). The guard condition is rclpy's SIGINT one: a signal ends
+    the wait at once instead of after ``timeout``.
+    """
+
+    def __init__(self, context: Any, subs: list[Any]) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.signals import SignalHandlerGuardCondition
+
+        self._subs = list(subs)
+        self._sigint = SignalHandlerGuardCondition(context)
+        self._wait_set = _rclpy.WaitSet(len(self._subs), 1, 0, 0, 0, 0, context.handle)
+
+    def wait(self, timeout_s: float) -> None:
+        """Return when a subscription has a sample (or may have one), or after ``timeout_s``."""
+        ws = self._wait_set
+        with contextlib.ExitStack() as stack:
+            for sub in self._subs:
+                stack.enter_context(sub.handle)
+            stack.enter_context(self._sigint.handle)
+            ws.clear_entities()
+            for sub in self._subs:
+                ws.add_subscription(sub.handle)
+            ws.add_guard_condition(self._sigint.handle)
+            ws.wait(max(int(timeout_s * 1e9), 0))
+
+    def destroy(self) -> None:
+        self._sigint.destroy()

@@ -7,12 +7,14 @@ The loop is the lockstep protocol with the wire cut out: for k = 0, 1, ...
    node publishes them;
 3. ``Controller.step(t_k, q, v, q_motor)`` with the arrays those messages carry
    (float64 survives CDR exactly), record the controller's messages
-   (:class:`jem_controller.controller_node.OutputMessages`, the node's own code);
+   (:class:`jem_controller.answer_wire.AnswerEncoder`, the node's own encoder: the
+   poses and the momentum at the scenario's ``pose_rate_hz``);
 4. stop at a divergence (the controller node would exit 3) or after the end
    time; otherwise ``plant.step(tau)`` and go on.
 
 So the joint trajectory of an offline run is bitwise the one of a lockstep ROS
-run of the same scenario. The per-step messages are encoded straight from the arrays
+run of the same scenario, and its bag holds the same messages. The per-step messages are
+encoded straight from the arrays
 (:class:`jem_controller.runner.step_messages.StepMessages`: the bytes rclpy gives for
 the nodes' messages, padding aside), the rare ones (mode, diagnostics) by
 :func:`jem_msgs_py.cdr.serialize`, and written with the compiled MCAP backend into the
@@ -30,6 +32,7 @@ from std_msgs.msg import String
 
 from jem_controller.config import ControllerConfig
 from jem_controller.controller_node import diagnostic, mode_name, step_time_s
+from jem_controller.controller_params import resolve_values
 from jem_controller.runner.plant_setup import PlantSetup
 from jem_controller.runner.recording import declare_topics, recorded_topics
 from jem_controller.runner.scenario import Scenario
@@ -72,7 +75,9 @@ def run_offline(
             writer.write(topic, cdr.serialize(msg), stamp_ns)
 
     write_many = writer.write_many
-    step_messages = StepMessages(recorded)
+    # The node's pose rate from the scenario, so the bag holds what the node would publish.
+    pose_rate_hz = resolve_values(scenario.controller)["pose_rate_hz"]
+    step_messages = StepMessages(recorded, pose_rate_hz=pose_rate_hz)
     controller: Any = None
     first_ns = 0
     mode = None

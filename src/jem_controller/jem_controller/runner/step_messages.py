@@ -3,12 +3,13 @@ controller's arrays.
 
 Why: filling and serialising the eight rclpy messages of a 1 ms step (clock, motor and
 joint states, effort, two poses, momentum, status) costs ~100 us; their layout never
-changes, so each is a :class:`jem_msgs_py.cdr.FixedLayout` and a step is one
-:class:`jem_msgs_py.cdr_batch.CdrBatch` encode per node (~4 us). The prototypes are made
-by the constructors the plant node and ``OutputMessages`` use (joint names, frame ids,
-the status layout), and the values are the arrays those messages would carry, so the
-bytes are the ones ``serialize_message`` gives for the node's messages, padding aside
-(``test/test_step_messages.py``).
+changes, so each is a :class:`jem_msgs_py.cdr.FixedLayout`: the plant's messages are
+one :class:`jem_msgs_py.cdr_batch.CdrBatch` encode, the controller's the node's own
+encoder (:class:`jem_controller.answer_wire.AnswerEncoder`, so the offline bag holds
+the messages the node publishes, at the same rates). The prototypes are made by the
+constructors the plant node uses (joint names, frame ids), and the values are the arrays
+those messages would carry, so the bytes are the ones ``serialize_message`` gives for
+the nodes' messages, padding aside (``test/test_step_messages.py``).
 """
 
 from __future__ import annotations
@@ -19,22 +20,13 @@ from typing import Any
 import numpy as np
 from rosgraph_msgs.msg import Clock
 
-from jem_msgs_py import status, topics
+from jem_controller.answer_wire import AnswerEncoder
+from jem_msgs_py import topics
 from jem_msgs_py.cdr import FixedLayout
 from jem_msgs_py.cdr_batch import CdrBatch
-from jem_msgs_py.convert import make_joint_state, make_pose_stamped, make_status
-from jem_msgs_py.convert import make_vector3_stamped as make_vector3
+from jem_msgs_py.convert import make_joint_state
 
 Parts = Callable[[Any], tuple[np.ndarray, ...]]
-
-
-def _status_values(out: Any) -> np.ndarray:
-    """The status row as ``OutputMessages`` publishes it (DIVERGED set on a divergent step)."""
-    values = np.asarray(out.status, dtype=np.float64)
-    if out.diverged is not None:
-        values = values.copy()
-        values[status.DIVERGED] = 1.0
-    return values
 
 
 class _Group:
@@ -54,10 +46,16 @@ class _Group:
 class StepMessages:
     """CDR of the plant's and the controller's messages of each step, for ``recorded`` topics.
 
-    Topic names are resolved in ``namespace`` (the nodes' default ``/jem``).
+    Topic names are resolved in ``namespace`` (the nodes' default ``/jem``);
+    ``pose_rate_hz`` is the controller's parameter (0: poses with every answer).
     """
 
-    def __init__(self, recorded: Collection[str], namespace: str = topics.DEFAULT_NAMESPACE):
+    def __init__(
+        self,
+        recorded: Collection[str],
+        namespace: str = topics.DEFAULT_NAMESPACE,
+        pose_rate_hz: float = 0.0,
+    ) -> None:
         def name(topic: str) -> str:
             return topics.resolve(topic, namespace)
 
@@ -82,53 +80,15 @@ class StepMessages:
             ],
             recorded,
         )
-        zero3, quat = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
-        pose = make_pose_stamped(0, topics.BASE_FRAME, zero3, quat)
-        self.effort_topic = name(topics.EFFORT_COMMAND)
-        self._controller = _Group(
-            [
-                (
-                    self.effort_topic,
-                    make_joint_state(0, topics.ACTIVE_JOINT_NAMES, effort=np.zeros(9)),
-                    ["header.stamp", "effort"],
-                    lambda o: (o.tau,),
-                ),
-                (
-                    name(topics.EE_POSE),
-                    pose,
-                    ["header.stamp", "pose.position", "pose.orientation"],
-                    lambda o: (o.ee_position, o.ee_quaternion_xyzw),
-                ),
-                (
-                    name(topics.EE_POSE_DESIRED),
-                    pose,
-                    ["header.stamp", "pose.position", "pose.orientation"],
-                    lambda o: (o.ee_position_desired, o.ee_quaternion_desired_xyzw),
-                ),
-                (
-                    name(topics.MOMENTUM),
-                    make_vector3(0, topics.BASE_FRAME, zero3),
-                    ["header.stamp", "vector"],
-                    lambda o: (o.momentum,),
-                ),
-                (
-                    name(topics.STATUS),
-                    make_status(np.zeros(status.SIZE)),
-                    ["data"],
-                    lambda o: (_status_values(o),),
-                ),
-            ],
-            recorded,
-        )
+        self._controller = AnswerEncoder(pose_rate_hz, name=name, wanted=recorded)
+        self.effort_topic = self._controller.effort_topic
 
     def plant(self, stamp_ns: int, meas: Any) -> list[tuple[str, bytes]]:
         """``/clock``, motor and joint states of the measurement ``meas`` stamped ``stamp_ns``."""
         return self._plant.encode(stamp_ns, meas)
 
     def controller(self, stamp_ns: int, out: Any) -> list[tuple[str, bytes]]:
-        """The controller's answer ``out`` to the state stamped ``stamp_ns``, as
-        ``OutputMessages``: no effort when the step diverged."""
-        msgs = self._controller.encode(stamp_ns, out)
-        if out.diverged is not None:
-            msgs = [(topic, data) for topic, data in msgs if topic != self.effort_topic]
-        return msgs
+        """The controller's answer ``out`` to the state stamped ``stamp_ns``, as the node
+        publishes it (:class:`jem_controller.answer_wire.AnswerEncoder`): no effort when
+        the step diverged, the poses and the momentum at ``pose_rate_hz``."""
+        return self._controller.encode(stamp_ns, out)
