@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
@@ -81,6 +82,7 @@ from jem_msgs_py.convert import (
 from jem_msgs_py.params import declare_parameters, node_main
 from jem_msgs_py.rt_sched import apply as apply_rt_sched
 from jem_msgs_py.rt_sched import settings_from as rt_settings_from
+from jem_msgs_py.state_cdr import JointStateBytes
 from jem_msgs_py.take import SubscriptionWaiter, take_pending
 
 EXIT_DIVERGED = 3
@@ -242,16 +244,18 @@ class ControllerNode:
         self.mode_pub = n.create_publisher(String, topics.MODE, qos.MODE_QOS)
         self.diag_pub = n.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
         self.latest_only = self.values["answer_states"] == "latest"
-        # No executor calls these subscriptions back: the loop takes their samples.
+        # No executor calls these subscriptions back: the loop takes their samples, as
+        # CDR bytes (read in place when they have the plant's layout, JointStateBytes).
         self._joint_sub = n.create_subscription(
-            JointState, topics.JOINT_STATES, _not_called, qos.STATE_QOS
+            JointState, topics.JOINT_STATES, _not_called, qos.STATE_QOS, raw=True
         )
         self.use_motor = bool(self.values["use_motor_states"])
         self._motor_sub = None
         if self.use_motor:
             self._motor_sub = n.create_subscription(
-                JointState, topics.MOTOR_STATES, _not_called, qos.STATE_QOS
+                JointState, topics.MOTOR_STATES, _not_called, qos.STATE_QOS, raw=True
             )
+        self._state_bytes = JointStateBytes(topics.JOINT_NAMES)
         self.timeout_s = self.values["state_timeout_ms"] * 1e-3
         self.stale_period_s = min(self.timeout_s / 4.0, 0.25)
         self.wait_for = int(self.values["wait_for_subscribers"])
@@ -296,29 +300,39 @@ class ControllerNode:
             return
         limit = None if self.latest_only else PENDING_LIMIT
         if self._motor_sub is not None:
-            for msg, _ in take_pending(self._motor_sub, limit):
-                self._take_motor_state(msg)
-        for msg, _ in take_pending(self._joint_sub, limit):
-            self._take_joint_state(msg)
+            for data, _ in take_pending(self._motor_sub, limit):
+                self._take_motor_state(data)
+        for data, _ in take_pending(self._joint_sub, limit):
+            self._take_joint_state(data)
         self._drain()
 
-    def _take_joint_state(self, msg: JointState) -> None:
-        try:
-            q, v, _ = joint_state_arrays(msg, topics.JOINT_NAMES, allow_missing_effort=True)
-        except ConversionError as exc:
-            self._reject(topics.JOINT_STATES, exc)
-            return
-        if v is None:
-            self._reject(topics.JOINT_STATES, ConversionError("missing", "no velocity"))
-            return
+    def _take_joint_state(self, data: bytes) -> None:
+        fast = self._state_bytes.read(data)
+        if fast is not None:
+            stamp, q, v, _ = fast
+        else:  # another layout or a bad value: the message and the contract's checks
+            msg = deserialize_message(data, JointState)
+            try:
+                q, v, _ = joint_state_arrays(msg, topics.JOINT_NAMES, allow_missing_effort=True)
+            except ConversionError as exc:
+                self._reject(topics.JOINT_STATES, exc)
+                return
+            if v is None:
+                self._reject(topics.JOINT_STATES, ConversionError("missing", "no velocity"))
+                return
+            stamp = stamp_to_ns(msg.header.stamp)
         self.last_state_wall = time.monotonic()
         if self.stale:
             self.stale = False
             self.log.info("joint states resumed; commanding again")
-        stamp = stamp_to_ns(msg.header.stamp)
         self.states[stamp] = (q, v)
 
-    def _take_motor_state(self, msg: JointState) -> None:
+    def _take_motor_state(self, data: bytes) -> None:
+        fast = self._state_bytes.read(data)
+        if fast is not None:
+            self.motors[fast[0]] = fast[1]
+            return
+        msg = deserialize_message(data, JointState)
         try:
             qm, _, _ = joint_state_arrays(
                 msg, topics.JOINT_NAMES, allow_missing_velocity=True, allow_missing_effort=True
@@ -433,8 +447,11 @@ class ControllerNode:
         diagnostics run from here on their periods, and a held first state
         (``wait_for_subscribers``) is re-checked every ``HOLD_RECHECK_S``.
         """
-        subs = [s for s in (self._motor_sub, self._joint_sub) if s is not None]
-        waiter = SubscriptionWaiter(self.node.context, subs)
+        # Wait on the joint states alone while no state waits for its motor state: the
+        # plant sends a state's motor sample first, so one wake-up per state, not two.
+        waiter = SubscriptionWaiter(self.node.context, [self._joint_sub])
+        both = [s for s in (self._joint_sub, self._motor_sub) if s is not None]
+        waiter_both = SubscriptionWaiter(self.node.context, both)
         now = time.monotonic()
         next_stale, next_health = now + self.stale_period_s, now + HEALTH_PERIOD_S
         try:
@@ -452,9 +469,10 @@ class ControllerNode:
                 timeout = min(next_stale, next_health) - now
                 if self.states and not self.outputs_ready:
                     timeout = min(timeout, HOLD_RECHECK_S)
-                waiter.wait(timeout)
+                (waiter_both if self.states else waiter).wait(timeout)
         finally:
             waiter.destroy()
+            waiter_both.destroy()
 
     # -- periodic -------------------------------------------------------------------------
 
