@@ -28,7 +28,7 @@ diagnostics from the same loop.
 Failure handling:
 
 - **Start of a recorded run**: with ``wait_for_subscribers`` = N > 0 the first
-  state is held until every 1 kHz output has N matched subscribers (the
+  state is held until every answer topic has N matched subscribers (the
   recorder) and ``effort_command`` N + 1 (and the plant): a volatile topic
   delivers nothing to a subscriber not matched yet, and the lockstep plant
   only checks its own topics. The lockstep plant waits meanwhile.

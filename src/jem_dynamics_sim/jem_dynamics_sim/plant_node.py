@@ -12,6 +12,9 @@ only moves their arrays on and off the wire (``docs/interfaces.md``):
   is rejected, counted and logged (rate-limited), never applied;
 - publishes ``/diagnostics`` with its counters at ``diagnostics_period_s``.
 
+The states and ``/clock`` are encoded straight to CDR (:class:`jem_msgs_py.cdr.FixedLayout`)
+and published as bytes, the bytes rclpy would send for the same messages (padding zero).
+
 Two timing modes (``mode``):
 
 lockstep
@@ -68,12 +71,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from jem_msgs_py import diagnostics, qos, topics
+from jem_msgs_py.cdr import FixedLayout, pack_stamp
 from jem_msgs_py.convert import (
     ConversionError,
     effort_array,
-    fill_joint_state,
     make_joint_state,
-    ns_to_stamp,
     stamp_to_ns,
 )
 from jem_msgs_py.params import (
@@ -144,8 +146,14 @@ class PlantNode(Node):
         self._fresh = 0
         self._braked_since_ns: int | None = None  # stamp of the last state before braking
         self._status_note = ""
-        self._joint_msg = make_joint_state(0, topics.JOINT_NAMES)
-        self._motor_msg = make_joint_state(0, topics.JOINT_NAMES)
+        # The states (and /clock) go out as CDR bytes from fixed layouts: filling a
+        # JointState and letting publish() convert it costs tens of us per message.
+        zeros = np.zeros(len(topics.JOINT_NAMES))
+        self._state_cdr = FixedLayout(
+            make_joint_state(0, topics.JOINT_NAMES, zeros, zeros, zeros),
+            ["header.stamp", "position", "velocity", "effort"],
+        )
+        self._clock_cdr = FixedLayout(Clock(), ["clock"])
 
         depth = self.cfg.qos_depth
 
@@ -216,19 +224,12 @@ class PlantNode(Node):
     # -- states --------------------------------------------------------------
     def _publish_state(self, stamp_ns: int, tau: np.ndarray) -> None:
         m = self.sensors.measure(self.arm, tau)  # type: ignore[arg-type]  (duck-typed plant)
+        stamp = pack_stamp(stamp_ns)
         if self._clock_pub is not None:
-            self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp_ns)))
-        # The messages are reused: publish() serialises them at once.
-        self._motor_pub.publish(
-            fill_joint_state(
-                self._motor_msg, stamp_ns, m.motor_position, m.motor_velocity, m.joint_effort
-            )
-        )
-        self._joint_pub.publish(
-            fill_joint_state(
-                self._joint_msg, stamp_ns, m.output_position, m.output_velocity, m.joint_effort
-            )
-        )
+            self._clock_pub.publish(self._clock_cdr.pack(stamp, ()))
+        pack = self._state_cdr.pack
+        self._motor_pub.publish(pack(stamp, (m.motor_position, m.motor_velocity, m.joint_effort)))
+        self._joint_pub.publish(pack(stamp, (m.output_position, m.output_velocity, m.joint_effort)))
         self._last_stamp_ns = stamp_ns
         self.counters.add("states_published")
 
