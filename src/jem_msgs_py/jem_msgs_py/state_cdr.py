@@ -1,11 +1,11 @@
 """Joint states read straight from their CDR bytes when they have the contract's layout.
 
-Why: taking a ``sensor_msgs/JointState`` as a Python message (12 name strings, three
+Why: turning a ``sensor_msgs/JointState`` into a Python message (12 name strings, three
 arrays) and checking it with :func:`jem_msgs_py.convert.joint_state_arrays` costs
-~50-100 us per message here; the controller takes two per 1 kHz state. A state from the
+~40 us per message here; the controller takes two per 1 kHz state. A state from the
 plant always has the same layout (names ``j1``..``j12``, 12 positions, velocities and
 efforts), so :class:`JointStateBytes` compares the bytes that carry the names, the
-lengths and the frame id with the expected ones and reads the numbers in place (~5 us).
+lengths and the frame id with the expected ones and reads the numbers in place (~11 us).
 Any other message (another layout, a non-finite value) gets ``None``: the caller then
 deserialises it and applies the full checks, so what is accepted or rejected, and why,
 is exactly what ``joint_state_arrays`` decides.
