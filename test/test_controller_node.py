@@ -330,7 +330,7 @@ def test_latest_answers_only_the_newest_state_of_a_backlog(run_node, ros_peer, p
         plant.send(k, q, v)
     for pub in (plant.joint, plant.motor):  # in the node's reader history
         assert pub.wait_for_all_acked(Duration(seconds=20))
-    ros_peer.spin_for(1.0)  # and taken by its executor (it spins while holding)
+    ros_peer.spin_for(1.0)  # and taken by its loop (it takes them while holding)
     assert not plant.efforts
     plant.add_recorder()  # releases the hold
     assert ros_peer.spin_until(lambda: len(plant.efforts) >= 1, 20), node.stderr()

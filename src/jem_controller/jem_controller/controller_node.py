@@ -442,8 +442,9 @@ class ControllerNode:
         """Take and answer states until the context shuts down (SIGINT) or a divergence.
 
         No executor: between passes the thread blocks in one reused wait set on the state
-        subscriptions (:class:`jem_msgs_py.take.SubscriptionWaiter`), so an idle node burns
-        no CPU and a state wakes it at once; the stale-state check and the health
+        subscriptions (:class:`jem_msgs_py.take.SubscriptionWaiter`, at most 0.1 s, so a
+        SIGINT ends the loop within that), so an idle node burns no CPU and a state wakes
+        it at once; the stale-state check and the health
         diagnostics run from here on their periods, and a held first state
         (``wait_for_subscribers``) is re-checked every ``HOLD_RECHECK_S``.
         """

@@ -27,36 +27,41 @@ def take_pending(sub: Any, limit: int | None = None) -> list[tuple[Any, dict[str
 
 
 class SubscriptionWaiter:
-    """Block until a sample is waiting on one of ``subs``, a timeout passes, or SIGINT.
+    """Block until a sample is waiting on one of ``subs``, or a timeout passes.
 
     Why not an executor: rclpy's builds a new wait set (and re-enters every entity) on
     each wake-up, ~190 us here; this one is made once and refilled with the same few
     handles (a few us), and the thread sleeps in rmw until DDS signals a sample, so an
-    idle loop costs nothing and a sample wakes it within tens of us (measured in
-    ``docs/performance.md``). The guard condition is rclpy's SIGINT one: a signal ends
-    the wait at once instead of after ``timeout``.
+    idle loop costs nothing and a sample wakes it within ~100 us of its arrival
+    (``docs/performance.md``, "Third round"). No SIGINT guard condition: with one
+    registered, a controller on SCHED_FIFO crashed (SIGSEGV) once at Ctrl-C, likely as
+    rclpy's signal thread triggered it while the woken loop destroyed it; each wait is
+    capped at ``MAX_WAIT_S`` instead, so the caller sees a shut-down context within that.
     """
+
+    MAX_WAIT_S = 0.1
 
     def __init__(self, context: Any, subs: list[Any]) -> None:
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-        from rclpy.signals import SignalHandlerGuardCondition
 
+        self._context = context
         self._subs = list(subs)
-        self._sigint = SignalHandlerGuardCondition(context)
-        self._wait_set = _rclpy.WaitSet(len(self._subs), 1, 0, 0, 0, 0, context.handle)
+        self._wait_set = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, context.handle)
 
     def wait(self, timeout_s: float) -> None:
-        """Return when a subscription has a sample (or may have one), or after ``timeout_s``."""
+        """Return when a subscription has a sample (or may have one), or after ``timeout_s``
+        (at most ``MAX_WAIT_S``)."""
         ws = self._wait_set
+        timeout_ns = int(min(max(timeout_s, 0.0), self.MAX_WAIT_S) * 1e9)
         with contextlib.ExitStack() as stack:
+            stack.enter_context(self._context.handle)  # not shut down under the wait
             for sub in self._subs:
                 stack.enter_context(sub.handle)
-            stack.enter_context(self._sigint.handle)
             ws.clear_entities()
             for sub in self._subs:
                 ws.add_subscription(sub.handle)
-            ws.add_guard_condition(self._sigint.handle)
-            ws.wait(max(int(timeout_s * 1e9), 0))
+            ws.wait(timeout_ns)
 
     def destroy(self) -> None:
-        self._sigint.destroy()
+        """Release the wait set now (before the node's subscriptions are destroyed)."""
+        self._wait_set.destroy_when_not_in_use()
