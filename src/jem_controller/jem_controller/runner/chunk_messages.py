@@ -9,7 +9,10 @@ broadcast, the stamps and the doubles written column-wise through numpy views.
 The templates, slots and topics are :class:`StepMessages`' own (same prototypes, same
 recorded subset), so the bytes are the per-step encoder's; :meth:`ChunkMessages.encode`
 puts them in the order the per-step runner writes them, with the rare messages of a step
-(mode, diagnostics) after that step's controller messages.
+(mode, diagnostics) after that step's controller messages. The poses and the momentum go
+only with the steps the controller's :class:`~jem_controller.answer_wire.PoseSchedule`
+picks (the same schedule object as the per-step encoder's, so the two paths can hand a run
+over to each other), and with a divergent step.
 """
 
 from __future__ import annotations
@@ -90,13 +93,20 @@ class ChunkMessages:
     def __init__(self, step_messages: StepMessages) -> None:
         self.columns = cols = record_columns()
         self._status_diverged = cols["status"].start + status.DIVERGED
-        groups = (step_messages.plant_group, step_messages.controller_group)
+        plant, answers = step_messages.plant_group, step_messages.answers
         self._types = [
             _MessageType(layout, [cols[name] for name in names])
-            for group in groups
-            for layout, names in zip(group.layouts, group.columns, strict=True)
+            for layout, names in zip(plant.layouts, plant.columns, strict=True)
+        ] + [
+            _MessageType(layout, [cols[name] for name in names])
+            for _, _, layout, _, names in answers.entries
         ]
-        self.topics = [topic for group in groups for topic in group.topics]
+        self.topics = list(plant.topics) + [topic for topic, *_ in answers.entries]
+        n_plant = len(plant.topics)
+        self._pose_types = [
+            n_plant + i for i, (_, is_pose, *_) in enumerate(answers.entries) if is_pose
+        ]
+        self._schedule = answers.schedule
         effort = step_messages.effort_topic
         self._effort_index = self.topics.index(effort) if effort in self.topics else None
 
@@ -111,28 +121,37 @@ class ChunkMessages:
         """(topics, CDR bytes, log times) of the steps of ``record`` (K rows) stamped
         ``stamps_ns`` (K,), in the per-step order: a step's plant messages, its controller
         messages, then ``extras[i]`` of row i. ``diverged_last``: the last row is a divergent
-        step (status DIVERGED set, no effort, as ``StepMessages.controller``); the record's
-        status column is set in place.
+        step (status DIVERGED set, no effort, the poses, as ``StepMessages.controller``);
+        the record's status column is set in place. Advances the pose schedule by K steps.
         """
         k, m = record.shape[0], len(self._types)
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        present = np.ones((k, m), dtype=bool)  # which message of each step is written
+        if self._pose_types:
+            due = np.fromiter((self._schedule.due(int(s)) for s in stamps_ns), bool, count=k)
+            present[:, self._pose_types] = due[:, None]
         if diverged_last and k:
             record[k - 1, self._status_diverged] = 1.0
+            present[k - 1, self._pose_types] = True
+            if self._effort_index is not None:
+                present[k - 1, self._effort_index] = False
         stamps = stamp_bytes(stamps_ns)
-        data: list = [None] * (k * m)
+        grid = np.empty((k, m), dtype=object)
         for j, kind in enumerate(self._types):
-            data[j::m] = kind.encode(stamps, record)
-        topics = self.topics * k
-        times = np.repeat(np.asarray(stamps_ns, dtype=np.int64), m).tolist()
-        rows = set(extras or ())
-        if diverged_last and k:
-            rows.add(k - 1)
-        for i in sorted(rows, reverse=True):  # from the end: earlier positions stay valid
-            more = list((extras or {}).get(i, ()))
-            end = (i + 1) * m
+            rows = np.flatnonzero(present[:, j])
+            if rows.size:
+                payloads = np.empty(rows.size, dtype=object)
+                payloads[:] = kind.encode(stamps[rows], record[rows])
+                grid[rows, j] = payloads
+        keep = present.ravel()
+        data: list = grid.ravel()[keep].tolist()
+        topics = np.array(self.topics * k, dtype=object)[keep].tolist()
+        times = np.repeat(stamps_ns, m)[keep].tolist()
+        ends = np.cumsum(present.sum(axis=1))  # end of each step's messages in ``data``
+        for i in sorted(extras or (), reverse=True):  # from the end: earlier ends stay valid
+            more = list((extras or {})[i])
+            end = int(ends[i])
             data[end:end] = [payload for _, payload in more]
             topics[end:end] = [topic for topic, _ in more]
             times[end:end] = [int(stamps_ns[i])] * len(more)
-            if diverged_last and i == k - 1 and self._effort_index is not None:
-                drop = i * m + self._effort_index
-                del data[drop], topics[drop], times[drop]
         return topics, data, times

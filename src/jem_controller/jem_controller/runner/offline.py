@@ -40,6 +40,7 @@ from std_msgs.msg import String
 
 from jem_controller.config import ControllerConfig
 from jem_controller.controller_node import diagnostic, mode_name, step_time_s
+from jem_controller.controller_params import resolve_values
 from jem_controller.divergence import Divergence
 from jem_controller.runner.chunk_messages import ChunkMessages
 from jem_controller.runner.plant_setup import PlantSetup
@@ -142,7 +143,9 @@ class _Loop:
         self.setup, self.config, self.plant, self.sensors = setup, config, plant, sensors
         self.model = setup.controller_model(scenario.controller)
         self.writer, self.recorded, self.progress = writer, recorded, progress
-        self.step_messages = StepMessages(recorded)
+        # The node's pose rate from the scenario, so the bag holds what the node publishes.
+        pose_rate_hz = resolve_values(scenario.controller)["pose_rate_hz"]
+        self.step_messages = StepMessages(recorded, pose_rate_hz=pose_rate_hz)
         self.controller: Any = None
         self.first_ns = 0
         self.mode: Mode | None = None
