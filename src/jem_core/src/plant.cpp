@@ -51,7 +51,7 @@ void PlantCore::acceleration(const Eigen::Ref<const Eigen::VectorXd> & q,
   Eigen::VectorXd tj = Eigen::VectorXd::Zero(n_);
   tj.tail(n_ - kPassive) = tau;
   tj = (tj.array() + Kqmot_.array() - K_.array() * q.array() - D_.array() * v.array()).matrix();
-  out = pinocchio::aba(model_, data_, q, v, tj);
+  out = pinocchio::aba(model_, data_, q, v, tj, pinocchio::Convention::WORLD);
 }
 
 void PlantCore::step(const Eigen::Ref<const Eigen::VectorXd> & tau) {
@@ -72,7 +72,7 @@ void PlantCore::step(const Eigen::Ref<const Eigen::VectorXd> & tau) {
                       Eigen::VectorXd & a) {
     dv = D_.cwiseProduct(v);  // damper torques [N m]
     tj_ = (bias_.array() - K_.array() * q.array() - dv.array()).matrix();
-    a = pinocchio::aba(model_, data_, q, v, tj_);
+    a = pinocchio::aba(model_, data_, q, v, tj_, pinocchio::Convention::WORLD);  // as the reference
   };
   for (int s = 0; s < settings_.substeps; ++s) {
     stage(q_, v_, dv1_, a1_);
