@@ -227,19 +227,30 @@ def run_realtime_nodes(
     return run
 
 
-def realtime(domain: int, seconds: float, warmup_s: float = 5.0, sample_s: float = 1.0) -> dict:
+def realtime(
+    domain: int,
+    seconds: float,
+    warmup_s: float = 5.0,
+    sample_s: float = 1.0,
+    rt_priority: int = 0,
+) -> dict:
     """Answers in their own cycle, jitter, late efforts, bag loss, RSS growth, and the
-    run's summary (completion, end-effector error) of a realtime run of Sim 2."""
+    run's summary (completion, end-effector error) of a realtime run of Sim 2.
+
+    ``rt_priority`` > 0: the plant's and the controller's loops on SCHED_FIFO at that
+    priority (their ``realtime_priority`` parameter), where the system permits it."""
     env = _env(domain)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "realtime"
         ros = ["--ros-args", "--params-file", str(SCENARIO)]
+        sched = ["-p", f"realtime_priority:={rt_priority}"] if rt_priority else []
         cmds = {
             "jem_recorder": [str(BIN / "jem_recorder"), *ros, "-p", f"output:={bag}"],
-            "jem_controller": [str(BIN / "jem_controller"), *ros],
+            "jem_controller": [str(BIN / "jem_controller"), *ros, *sched],
             "jem_plant": [
                 str(BIN / "jem_plant"),
                 *ros,
+                *sched,
                 "-p",
                 "mode:=realtime",
                 "-p",
@@ -321,7 +332,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also run Sim 2 offline for as long (= lockstep, bit for bit): its EE errors",
     )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="realtime run: SCHED_FIFO priority of the plant and controller loops (0: normal)",
+    )
     args = ap.parse_args(argv)
+    if not 0 <= args.rt_priority <= 99:
+        print("bench_graph: --rt-priority must be in 0..99", file=sys.stderr)
+        return 2
     seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
     kwargs: dict[str, Any] = {}
     if args.smoke:
@@ -333,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.realtime_only:
             kwargs.pop("lockstep_s", None)
-            figures = realtime(_domain(), seconds, **kwargs)
+            figures = realtime(_domain(), seconds, rt_priority=args.rt_priority, **kwargs)
         else:
             figures = run(seconds, **kwargs)
         if args.reference:
