@@ -105,21 +105,11 @@ def _new_encoder(table: dict[str, Any]):
 
 def step_path(n_steps: int = 10_000, repeats: int = 5) -> dict[str, dict[str, float]]:
     """Median us per step and messages per second of each encoder x backend (module doc)."""
+    from jem_controller.runner.step_messages import step_topics
     from jem_msgs_py import topics
     from jem_msgs_py.recorder_node import contract_topics
 
-    wanted = {topics.CLOCK, topics.DIAGNOSTICS} | {
-        topics.resolve(t)
-        for t in (
-            topics.MOTOR_STATES,
-            topics.JOINT_STATES,
-            topics.EFFORT_COMMAND,
-            topics.EE_POSE,
-            topics.EE_POSE_DESIRED,
-            topics.MOMENTUM,
-            topics.STATUS,
-        )
-    }
+    wanted = {topics.DIAGNOSTICS, *step_topics()}
     table = {k: v for k, v in contract_topics().items() if k in wanted}
     pool = _pool(np.random.default_rng(0))
     ways = {

@@ -14,28 +14,14 @@ from jem_controller.config import ControllerConfig
 from jem_controller.controller import Controller
 from jem_controller.controller_node import OutputMessages
 from jem_controller.quantities import default_model, initial_configuration
-from jem_controller.runner.step_messages import StepMessages
+from jem_controller.runner.step_messages import StepMessages, step_topics
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 from jem_dynamics_sim.sensors import Measurement
 from jem_msgs_py import cdr, topics
 from jem_msgs_py import status as st
 from jem_msgs_py.convert import fill_joint_state, make_joint_state, ns_to_stamp
 
-ALL = {
-    topics.CLOCK,
-    *(
-        topics.resolve(t)
-        for t in (
-            topics.MOTOR_STATES,
-            topics.JOINT_STATES,
-            topics.EFFORT_COMMAND,
-            topics.EE_POSE,
-            topics.EE_POSE_DESIRED,
-            topics.MOMENTUM,
-            topics.STATUS,
-        )
-    ),
-}
+ALL = step_topics()
 
 
 def _same_bytes(got: list[tuple[str, bytes]], reference: list[tuple[str, object]]) -> None:

@@ -20,13 +20,19 @@ from typing import Any
 import numpy as np
 from rosgraph_msgs.msg import Clock
 
-from jem_controller.answer_wire import AnswerEncoder
+from jem_controller.answer_wire import ANSWER_TOPICS, AnswerEncoder
 from jem_msgs_py import topics
 from jem_msgs_py.cdr import FixedLayout
 from jem_msgs_py.cdr_batch import CdrBatch
 from jem_msgs_py.convert import make_joint_state
 
 Parts = Callable[[Any], tuple[np.ndarray, ...]]
+
+
+def step_topics(namespace: str = topics.DEFAULT_NAMESPACE) -> frozenset[str]:
+    """Every topic a step can write (``/clock``, the plant's states, the controller's answer)."""
+    relative = (topics.MOTOR_STATES, topics.JOINT_STATES, *ANSWER_TOPICS)
+    return frozenset({topics.CLOCK, *(topics.resolve(t, namespace) for t in relative)})
 
 
 class _Group:
