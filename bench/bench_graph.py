@@ -336,11 +336,15 @@ def main(argv: list[str] | None = None) -> int:
         "--rt-priority",
         type=int,
         default=0,
-        help="realtime run: SCHED_FIFO priority of the plant and controller loops (0: normal)",
+        help="with --realtime-only: SCHED_FIFO priority of the plant and controller loops "
+        "(0: the normal scheduler)",
     )
     args = ap.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         print("bench_graph: --rt-priority must be in 0..99", file=sys.stderr)
+        return 2
+    if args.rt_priority and not args.realtime_only:
+        print("bench_graph: --rt-priority applies to --realtime-only runs", file=sys.stderr)
         return 2
     seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
     kwargs: dict[str, Any] = {}

@@ -100,6 +100,7 @@ def test_bench_graph_cli_smoke_arguments(monkeypatch: pytest.MonkeyPatch, capsys
     assert bench_graph.main(["--realtime-s", "2"]) == 2  # without --smoke: too short
     assert bench_graph.main(["--smoke", "--realtime-only", "--rt-priority", "7"]) == 0
     assert bench_graph.main(["--smoke", "--rt-priority", "100"]) == 2  # SCHED_FIFO is 1..99
+    assert bench_graph.main(["--smoke", "--rt-priority", "7"]) == 2  # realtime runs only
     smoke = dict(bench_graph.SMOKE)
     seconds = smoke.pop("realtime_s")
     assert calls[0] == ("run", (seconds,), smoke)
