@@ -232,17 +232,10 @@ class BagWriter:
                 self._sequence[topic] & 0xFFFFFFFF,
             )
         except OSError as exc:
-            raise BagError(f"{self.mcap_path}: write failed: {exc.strerror}") from None
-        info = self._topics[topic]
-        info.message_count += 1
-        if info.message_count == 1:
-            self._first_written.append(topic)
-        if self._start_ns is None or log_time_ns < self._start_ns:
-            self._start_ns = log_time_ns
-        if self._end_ns is None or log_time_ns > self._end_ns:
-            self._end_ns = log_time_ns
-        if time.monotonic() - self._last_flush >= self._flush_period_s:
-            self.flush()
+            raise BagError(f"{self.mcap_path}: write failed: {_reason(exc)}") from None
+        self._count(topic, 1)
+        self._span(log_time_ns, log_time_ns)
+        self._flush_if_due()
 
     def write_many(self, items: Iterable[tuple[str, bytes]], log_time_ns: int) -> None:
         """Append several serialised messages at one log time (a step's), in order.
@@ -255,8 +248,8 @@ class BagWriter:
         log_time_ns = int(log_time_ns)
         if log_time_ns < 0:
             raise BagError(f"negative log time {log_time_ns} ns")
-        send = self._backend.write
-        channels, topics, sequence = self._channels, self._topics, self._sequence
+        send, count = self._backend.write, self._count
+        channels, sequence = self._channels, self._sequence
         wrote = False
         try:
             for topic, data in items:
@@ -265,21 +258,14 @@ class BagWriter:
                     raise BagError(f"topic {topic} was not declared with add_topic()")
                 seq = sequence[topic] = sequence[topic] + 1
                 send(channel, data, log_time_ns, log_time_ns, seq & 0xFFFFFFFF)
-                info = topics[topic]
-                info.message_count += 1
-                if info.message_count == 1:
-                    self._first_written.append(topic)
+                count(topic, 1)
                 wrote = True
         except OSError as exc:
             raise BagError(f"{self.mcap_path}: write failed: {_reason(exc)}") from None
         finally:
             if wrote:
-                if self._start_ns is None or log_time_ns < self._start_ns:
-                    self._start_ns = log_time_ns
-                if self._end_ns is None or log_time_ns > self._end_ns:
-                    self._end_ns = log_time_ns
-        if time.monotonic() - self._last_flush >= self._flush_period_s:
-            self.flush()
+                self._span(log_time_ns, log_time_ns)
+        self._flush_if_due()
 
     def write_batch(
         self, topics: Sequence[str], data: Sequence[bytes], log_times_ns: Sequence[int]
@@ -329,15 +315,26 @@ class BagWriter:
                 for topic, n in Counter(done).items():  # in the order of first appearance
                     if direct:
                         sequence[topic] += n
-                    info = self._topics[topic]
-                    if info.message_count == 0:
-                        self._first_written.append(topic)
-                    info.message_count += n
-                lo, hi = min(times[:written]), max(times[:written])
-                if self._start_ns is None or lo < self._start_ns:
-                    self._start_ns = lo
-                if self._end_ns is None or hi > self._end_ns:
-                    self._end_ns = hi
+                    self._count(topic, n)
+                self._span(min(times[:written]), max(times[:written]))
+        self._flush_if_due()
+
+    # Bookkeeping shared by the three write paths.
+    def _count(self, topic: str, n: int) -> None:
+        """``n`` more messages written on ``topic`` (the first one fixes its channel order)."""
+        info = self._topics[topic]
+        if info.message_count == 0:
+            self._first_written.append(topic)
+        info.message_count += n
+
+    def _span(self, lo_ns: int, hi_ns: int) -> None:
+        """Widen the bag's start and end log times to [lo_ns, hi_ns]."""
+        if self._start_ns is None or lo_ns < self._start_ns:
+            self._start_ns = lo_ns
+        if self._end_ns is None or hi_ns > self._end_ns:
+            self._end_ns = hi_ns
+
+    def _flush_if_due(self) -> None:
         if time.monotonic() - self._last_flush >= self._flush_period_s:
             self.flush()
 
