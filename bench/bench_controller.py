@@ -12,6 +12,7 @@ figures as a dict for other scripts (``controller_step_us``: the compiled median
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -62,7 +63,7 @@ def run(steps: int = 2000) -> dict:
     result: dict = {}
     for law, cfg in CONFIGS.items():
         for backend in BACKENDS:
-            config = ControllerConfig(**{**cfg.__dict__, "backend": backend})
+            config = dataclasses.replace(cfg, backend=backend)
             dts = _time_steps(model, config, steps) * 1e6
             result[law if backend == "compiled" else f"{law}_reference"] = {
                 "median_us": float(np.median(dts)),

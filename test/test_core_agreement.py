@@ -14,6 +14,8 @@ singular-value ratios are accurate to eps cond(A) only, and random states reach 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -188,7 +190,7 @@ def test_controller_steps_agree_on_random_states(model, law, switching) -> None:
     )
     rng = np.random.default_rng(sum(map(ord, law + switching.measure + switching.mode)))
     q_init = Q0 + rng.normal(0.0, 0.1, 12)
-    ref = Controller(model, ControllerConfig(**{**config.__dict__, "backend": "reference"}), q_init)
+    ref = Controller(model, dataclasses.replace(config, backend="reference"), q_init)
     fast = Controller(model, config, q_init)
     assert (ref.backend, fast.backend) == ("reference", "compiled")
     for k in range(120):

@@ -25,6 +25,7 @@ from jem_controller.controller import Controller
 from jem_controller.controller_params import build_config, resolve_values
 from jem_controller.runner.plant_setup import plant_setup
 from jem_controller.runner.scenario import load_scenario
+from jem_dynamics_sim.brakes import BrakedArm
 
 pytestmark = pytest.mark.slow
 
@@ -48,8 +49,6 @@ def closed_loop(setup: Any, config: Any, backend: str, shadow: Any = None) -> di
     ``shadow(t, q, v, out)`` is called with every state and the controller's output.
     """
     plant_cfg = dataclasses.replace(setup.config.plant, backend=backend)
-    from jem_dynamics_sim.brakes import BrakedArm
-
     plant = BrakedArm(setup.model, plant_cfg, setup.config.q0)
     cfg = dataclasses.replace(config, backend=backend)
     controller = None

@@ -108,7 +108,7 @@ class ControllerCore {
   // jm_sigma_ratio, ax_sigma_ratio at the last step's state (jem_controller.measures).
   Eigen::Matrix<double, 8, 1> all_measures() const;
 
-  // Building blocks, exposed for the agreement tests.
+  // Building blocks: evaluate() is also bound for the agreement tests.
   void evaluate(const Eigen::Ref<const Vec12> & q, const Eigen::Ref<const Vec12> & v);
   Vec9 law_acceleration(LawId law, const Vec6 & ee_acc_ref, const Vec3 & hold) const;
 
