@@ -143,7 +143,7 @@ class ClockProgress:
 
         self._rclpy = rclpy
         self._context = rclpy.Context()
-        # No rclpy signal handlers: Ctrl-C must reach the runner as KeyboardInterrupt.
+        # No rclpy signal handlers: Ctrl-C belongs to the runner (StopRequest).
         rclpy.init(args=[], context=self._context, signal_handler_options=SignalHandlerOptions.NO)
         self._node = rclpy.create_node("jem_sim_progress", context=self._context)
         self.sim_time_s: float | None = None
@@ -170,8 +170,19 @@ def recorder_alive(procs: dict[str, ManagedProcess]) -> bool:
     return rec is not None and rec.poll() is None
 
 
-def _raise_interrupted(signum: int, frame: object) -> None:
-    raise RunInterruptedError()
+class StopRequest:
+    """Ctrl-C and SIGTERM as a flag that the run loop polls.
+
+    Raising from the signal handler instead lands the exception wherever Python
+    happens to be, including inside rclpy's C++ message conversion, which turns it
+    into an unrelated ``RuntimeError`` and ends the runner with a traceback.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.requested = True
 
 
 def run_graph(
@@ -202,7 +213,9 @@ def run_graph(
     procs: dict[str, ManagedProcess] = {}
     logs: dict[str, object] = {}
     clock: ClockProgress | None = None
-    old_term = signal.signal(signal.SIGTERM, _raise_interrupted)
+    stop = StopRequest()
+    old_int = signal.signal(signal.SIGINT, stop)
+    old_term = signal.signal(signal.SIGTERM, stop)
     result = GraphResult(outcome="failed")
     t0 = time.monotonic()
     try:
@@ -220,9 +233,13 @@ def run_graph(
             )
             proc.start()
             procs[node] = proc
+            if stop.requested:
+                raise RunInterruptedError()
         t0 = time.monotonic()
         last_report = 0.0
         while True:
+            if stop.requested:
+                raise RunInterruptedError()
             if clock is not None:
                 clock.spin(0.05)
                 now = time.monotonic()
@@ -254,7 +271,7 @@ def run_graph(
         result.wall_s = time.monotonic() - t0
     finally:
         # Ignore a second Ctrl-C while stopping: the nodes must still be stopped.
-        old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             if clock is not None:
                 clock.close()
