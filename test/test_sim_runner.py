@@ -370,3 +370,30 @@ def test_ctrl_c_stops_every_node_and_still_summarises(tmp_path: Path, ros_domain
     assert summary["completed"] is False and summary["reason"] == "interrupted"
     assert 0 < summary["steps"] < 30_000
     assert (out / "metadata.yaml").exists() and (out / "ctrlc_0.mcap").exists()
+
+
+@pytest.mark.ros
+def test_ctrl_c_is_a_flag_that_the_run_loop_polls(tmp_path: Path, ros_domain: int) -> None:
+    """A Ctrl-C must not raise wherever the runner happens to be: raised inside rclpy's
+    message conversion it became an unrelated RuntimeError and a traceback."""
+    from jem_controller.runner.graph import run_graph
+
+    finished: list[float] = []
+
+    def progress(sim_time_s: float, end_time_s: float) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # a handler that raises would interrupt this sleep
+        finished.append(sim_time_s)
+
+    before = signal.getsignal(signal.SIGINT)
+    result = run_graph(
+        load_scenario(SCENARIOS / "sim2.yaml"),
+        tmp_path / "bag",
+        end_time_s=5.0,
+        end_time_override=5.0,
+        progress=progress,
+    )
+    assert result.outcome == "interrupted"
+    assert len(finished) == 1  # the callback ran to its end, then the loop stopped the run
+    assert signal.getsignal(signal.SIGINT) is before
+    assert all(code is not None for code in result.exit_codes.values())
