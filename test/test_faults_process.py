@@ -227,6 +227,9 @@ def test_killed_plant_stops_the_controller_commanding(run_node, params_file, ros
     # The controller's /diagnostics writer matched with this peer (its health, once a
     # second): else its one stale-state WARN could go out before the match and be lost.
     assert ros_peer.spin_until(lambda: bool(watch.controller_messages(0)), 20), ctl.stderr()
+    # This peer's own subscriptions matched and took a state and an effort: on a loaded
+    # host they can match after the plant's diagnostics, and the bounds below need both.
+    assert ros_peer.spin_until(lambda: bool(watch.states and watch.efforts), 20), ctl.stderr()
     plant.stop(signal.SIGKILL)
     assert ros_peer.spin_until(
         lambda: any("commanding stopped" in m for m in watch.controller_messages(1)), 10
