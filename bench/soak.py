@@ -26,13 +26,15 @@ delay (docs/reliability.md); the soak measures the software, not the tuning.
     python bench/soak.py [--minutes 10] [--sample-s 5] [--json soak.json] [--smoke]
 
 ``--smoke``: 2 s of realtime, sampled every 0.25 s without warm-up (checks the soak
-works; its figures mean nothing).
+works; its figures mean nothing, so memory growth, which is the nodes' start-up there,
+is not judged unless ``--max-growth-mb`` is given).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import random
 import sys
 import tempfile
@@ -182,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0, help="soak length [min]")
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period [s]")
     ap.add_argument("--warmup-s", type=float, default=20.0, help="excluded from growth [s]")
-    ap.add_argument("--max-growth-mb", type=float, default=10.0, help="per node [MB]")
+    ap.add_argument("--max-growth-mb", type=float, default=None, help="per node [MB] (default 10)")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     ap.add_argument("--smoke", action="store_true", help="a 2 s run that only checks the code")
     args = ap.parse_args(argv)
@@ -196,7 +198,10 @@ def main(argv: list[str] | None = None) -> int:
         print("soak: --minutes and --sample-s must be positive", file=sys.stderr)
         return 2
     fig = soak(args.minutes * 60.0, args.sample_s, args.warmup_s)
-    fig["problems"] = verdict(fig, args.max_growth_mb)
+    max_growth_mb = args.max_growth_mb
+    if max_growth_mb is None:
+        max_growth_mb = math.inf if args.smoke else 10.0
+    fig["problems"] = verdict(fig, max_growth_mb)
     text = json.dumps(fig, indent=2)
     print(text)
     if args.json is not None:
