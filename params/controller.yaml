@@ -5,6 +5,7 @@ jem_controller:
   ros__parameters:
     law: vsc                      # rmc (25) | vsc (28) | mcc = vsc with mcc (18) switching
     backend: compiled             # compiled (C++ step) | reference (the Python modules, ~10x slower)
+    null_space: printed           # printed (24)/(27) | restricted (task priority) | restricted_printed
     gains:
       K_p: [1000.0, 1000.0, 1000.0, 50.0, 50.0, 50.0]   # [1/s^2] position (m), orientation (rad)
       K_d: [10.0, 10.0, 10.0, 20.0, 20.0, 20.0]         # [1/s]

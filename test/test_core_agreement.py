@@ -6,7 +6,9 @@ implementations of the plant step and of the controller step agree to 1e-12 rela
 whole 40 s trajectories agree to 1e-9 with the same divergence, switch and completion
 times (those are ``slow``).
 
-The torques and poses meet 1e-12 on random states too. The status fields det A and the
+The torques and poses meet 1e-12 on random states too, except the torques of the
+restricted null-space forms, whose solve is accurate to eps cond(M) of the matrix they
+invert: there the bound is the larger of 1e-12 and 10 eps cond(M). The status fields det A and the
 singular-value ratios are accurate to eps cond(A) only, and random states reach cond(A) of
 1e4-1e6 where the scenarios' stay near 1e2: there the bound is the larger of 1e-12 and
 100 eps cond(A) (both decompositions, LAPACK's and Eigen's, are backward stable).
@@ -21,6 +23,7 @@ import pytest
 
 from jem_controller.config import (
     MEASURES,
+    NULL_SPACES,
     ControllerConfig,
     DivergenceSpec,
     PathSpec,
@@ -167,28 +170,59 @@ def measure_bound(model, q: np.ndarray) -> float:
     return max(REL, 100.0 * np.finfo(float).eps * cond)
 
 
+def restricted_bound(model, q: np.ndarray, law: str, null_space: str) -> float:
+    """The torque's bound: 1e-12, or for a restricted null-space form max(1e-12,
+    10 eps cond(M)) with M the matrix it inverts (H_Mm N_J for vsc, J_m N_H for rmc). Its
+    solve is accurate to eps cond(M) only, and random states reach cond(M) of 1e4-1e6 (the
+    two backends differ by at most 1.5 eps cond(M) there)."""
+    if null_space == "printed":
+        return REL
+    Q = QuantityEvaluator(model).evaluate(q, np.zeros(12))
+    if law == "rmc":
+        M = Q.J_m @ (np.eye(9) - np.linalg.pinv(Q.H_Mm) @ Q.H_Mm)
+    else:  # vsc, and mcc outside its window
+        M = Q.H_Mm @ (np.eye(9) - np.linalg.pinv(Q.J_m) @ Q.J_m)
+    return max(REL, 10.0 * np.finfo(float).eps * float(np.linalg.cond(M)))
+
+
 @pytest.mark.parametrize(
-    "law,switching",
+    "law,switching,null_space",
     [
-        ("vsc", SwitchingSpec()),
-        ("rmc", SwitchingSpec()),
-        ("mcc", SwitchingSpec(mode="manual", t_in=0.5, t_out=1.5)),
+        ("vsc", SwitchingSpec(), "printed"),
+        ("rmc", SwitchingSpec(), "printed"),
+        ("mcc", SwitchingSpec(mode="manual", t_in=0.5, t_out=1.5), "printed"),
         *[
-            ("mcc", SwitchingSpec(mode="auto", measure=m, enter_below=0.5, exit_above=0.6))
+            (
+                "mcc",
+                SwitchingSpec(mode="auto", measure=m, enter_below=0.5, exit_above=0.6),
+                "printed",
+            )
             for m in MEASURES
         ],
+        *[(law, SwitchingSpec(), form) for form in NULL_SPACES[1:] for law in ("vsc", "rmc")],
+        ("mcc", SwitchingSpec(mode="manual", t_in=0.5, t_out=1.5), "restricted"),
     ],
-    ids=["vsc", "rmc", "mcc-manual", *[f"mcc-auto-{m}" for m in MEASURES]],
+    ids=[
+        "vsc",
+        "rmc",
+        "mcc-manual",
+        *[f"mcc-auto-{m}" for m in MEASURES],
+        *[f"{law}-{form}" for form in NULL_SPACES[1:] for law in ("vsc", "rmc")],
+        "mcc-manual-restricted",
+    ],
 )
-def test_controller_steps_agree_on_random_states(model, law, switching) -> None:
-    """Each law, each switching measure; the auto thresholds make the measures switch."""
+def test_controller_steps_agree_on_random_states(model, law, switching, null_space) -> None:
+    """Each law and null-space form, each switching measure; the auto thresholds make the
+    measures switch."""
     config = ControllerConfig(
         law=law,
         switching=switching,
         divergence=NO_LIMITS,
         path=PathSpec(length_m=2.0, duration_s=2.0),
+        null_space=null_space,
     )
-    rng = np.random.default_rng(sum(map(ord, law + switching.measure + switching.mode)))
+    form = "" if null_space == "printed" else null_space  # the printed cases keep their seeds
+    rng = np.random.default_rng(sum(map(ord, law + switching.measure + switching.mode + form)))
     q_init = Q0 + rng.normal(0.0, 0.1, 12)
     ref = Controller(model, dataclasses.replace(config, backend="reference"), q_init)
     fast = Controller(model, config, q_init)
@@ -199,9 +233,12 @@ def test_controller_steps_agree_on_random_states(model, law, switching) -> None:
         a, b = ref.step(t, q, v), fast.step(t, q, v)
         bound = measure_bound(model, q)
         assert (a.mode, a.switched, a.diverged) == (b.mode, b.switched, b.diverged), k
+        tau_bound = restricted_bound(model, q, law, null_space)
         for name in OUTPUT_FIELDS:
-            assert_close(name, getattr(a, name), getattr(b, name))
-        np.testing.assert_allclose(b.status, a.status, rtol=bound, atol=1e-15)
+            assert_close(
+                name, getattr(a, name), getattr(b, name), tau_bound if name == "tau" else REL
+            )
+        np.testing.assert_allclose(b.status, a.status, rtol=max(bound, tau_bound), atol=1e-15)
     assert [str(e) for e in ref.events] == [str(e) for e in fast.events]
     for e_ref, e_fast in zip(ref.events, fast.events, strict=True):
         if e_ref.momentum_hold is None:

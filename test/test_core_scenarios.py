@@ -1,4 +1,5 @@
-"""The compiled core against the reference on the five scenarios, 40 s each (``slow``).
+"""The compiled core against the reference on the five scenarios, 40 s each (``slow``), and
+on two runs with the restricted null-space forms (they diverge within 0.2 s; not slow).
 
 For each scenario file, three loops without ROS or bag, as the offline runner steps:
 
@@ -26,8 +27,6 @@ from jem_controller.controller_params import build_config, resolve_values
 from jem_controller.runner.plant_setup import plant_setup
 from jem_controller.runner.scenario import load_scenario
 from jem_dynamics_sim.brakes import BrakedArm
-
-pytestmark = pytest.mark.slow
 
 SCENARIOS = ("sim1", "sim2", "sim3", "sim4", "sim4_auto")
 STEP_REL = 1e-12
@@ -78,11 +77,21 @@ def closed_loop(setup: Any, config: Any, backend: str, shadow: Any = None) -> di
     }
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
-def test_compiled_core_reproduces_the_reference_run(name: str) -> None:
+@pytest.mark.parametrize(
+    "name,null_space",
+    [
+        *[pytest.param(name, None, marks=pytest.mark.slow, id=name) for name in SCENARIOS],
+        # The restricted forms diverge within 0.2 s: short runs, not slow.
+        pytest.param("sim2_restricted", None, id="sim2_restricted"),
+        pytest.param("sim3", "restricted_printed", id="sim3-restricted_printed"),
+    ],
+)
+def test_compiled_core_reproduces_the_reference_run(name: str, null_space: str | None) -> None:
     scenario = load_scenario(PARAMS_DIR / "scenarios" / f"{name}.yaml")
     setup = plant_setup(scenario.plant)
     config = build_config(resolve_values(scenario.controller))
+    if null_space is not None:
+        config = dataclasses.replace(config, null_space=null_space)
     shadow: dict[str, Any] = {
         "ctrl": None,
         "diff": dict.fromkeys(FIELDS, 0.0),  # largest |compiled - reference| per field
@@ -113,8 +122,29 @@ def test_compiled_core_reproduces_the_reference_run(name: str) -> None:
     assert fast["diverged_at"] == ref["diverged_at"]
     assert fast["events"] == ref["events"]
     assert len(fast["q"]) == len(ref["q"]) == shadow["steps"]
-    # Relative to the scale of the run, as per step (v starts at zero).
+    # Relative to the scale of the run, as per step (v starts at zero). A restricted run is
+    # an unstable loop up to its divergence, which amplifies the per-step round-off (1.0e-9
+    # measured on sim3 restricted_printed over its 0.18 s): 10x the bound there.
+    traj_rel = TRAJECTORY_REL if config.null_space == "printed" else 10.0 * TRAJECTORY_REL
     for key in ("q", "v"):
         diff = float(np.max(np.linalg.norm(ref[key] - fast[key], axis=1)))
         scale = float(np.max(np.linalg.norm(ref[key], axis=1)))
-        assert diff <= TRAJECTORY_REL * scale, f"{key}: {diff / scale:.3g} relative"
+        assert diff <= traj_rel * scale, f"{key}: {diff / scale:.3g} relative"
+
+
+@pytest.mark.parametrize("null_space", ["restricted", "restricted_printed"])
+def test_restricted_vsc_fails_from_the_start_in_the_shipped_model(null_space: str) -> None:
+    """docs/controller.md: H_Mm N_J has one structurally tiny singular value (the j6/j7
+    counter-rotation), so both restricted forms of Sim 2 pass the torque limit within
+    0.3 s, J_m healthy, where the printed vsc completes (test_sim_scenarios)."""
+    scenario = load_scenario(PARAMS_DIR / "scenarios" / "sim2.yaml")
+    setup = plant_setup(scenario.plant)
+    config = dataclasses.replace(
+        build_config(resolve_values(scenario.controller)), null_space=null_space
+    )
+    reasons = []
+    run = closed_loop(
+        setup, config, "compiled", shadow=lambda t, q, v, out: reasons.append(out.diverged)
+    )
+    assert run["diverged_at"] is not None and 10 <= run["diverged_at"] <= 300, run["diverged_at"]
+    assert "beyond the limit 100 N m" in reasons[-1]

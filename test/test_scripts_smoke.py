@@ -187,3 +187,11 @@ def test_param_tables_regenerates_a_copy(tmp_path: Path) -> None:
     assert check.returncode == 1 and "out of date" in check.stdout
     _run(STUDY / "param_tables.py", "--doc", str(doc))
     assert doc.read_text() == current
+
+
+def test_mcc_study_smoke() -> None:
+    args = ["--end-time", "0.05", "--sample-every", "10"]
+    out = _run(STUDY / "mcc_study.py", *args).stdout
+    assert "scenario: sim4.yaml, 0.05 s" in out, out
+    assert re.search(rf"over the run: median {NUMBER}", out), out
+    assert re.search(r"^ +0 - +5 s +\d+\.\d{3} +\d+\.\d{3}$", out, re.M), out

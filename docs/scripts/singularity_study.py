@@ -24,8 +24,10 @@ Optional model variants (written to a temporary URDF, the shipped file is not to
 is the same as starting j7 at PHI instead of the paper's 0 deg; ``--j7-xyz X Y Z`` moves z7
 relative to z6 (e.g. ``0.75 0.1 0``: the 0.1 m displacement out of the arm's plane instead of
 in it); ``--urdf`` takes any file.
-``--vsc restricted`` replaces H_Mm^+ in (27) by N_J (H_Mm N_J)^+, the inverse that makes
-the vibration-suppression constraint (22) hold exactly (what the paper's text claims).
+``--vsc FORM`` sets the controller's null-space form (``ControllerConfig.null_space``) for
+every simulation: ``restricted_printed`` replaces H_Mm^+ in (27) by N_J (H_Mm N_J)^+ (and
+J_m^+ in (24) by (J_m N_H)^+), ``restricted`` also takes the task-priority right-hand side,
+with which both constraints hold exactly (docs/controller.md, "The null-space forms").
 
 Run (about 10-20 s of CPU per simulated 40 s)::
 
@@ -44,14 +46,11 @@ from pathlib import Path
 
 import numpy as np
 
-from jem_controller.config import ControllerConfig, Gains, PathSpec, SwitchingSpec
+from jem_controller.config import NULL_SPACES, ControllerConfig, Gains, PathSpec, SwitchingSpec
 from jem_controller.controller import Controller
-from jem_controller.laws import VibrationSuppressionControl
-from jem_controller.laws.base import LawInput
 from jem_controller.quantities import Quantities
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 from jem_dynamics_sim.model import Q0, ModelError, default_urdf_path, load_model
-from jem_msgs_py.status import Mode
 
 SAMPLE_TIMES = (0.0, 5.0, 8.0, 10.0, 12.0, 15.0)  # [s], the table's columns
 MEASURE_NAMES = (
@@ -73,22 +72,6 @@ SIMS = {
     3: ("vsc", 3.0, None),
     4: ("mcc", 3.0, (8.0, 15.0)),
 }
-
-
-class RestrictedVibrationSuppression(VibrationSuppressionControl):
-    """vsc with N_J (H_Mm N_J)^+ in place of H_Mm^+ in (27): (22) then holds exactly.
-
-    H_Mm (J^+ y + N_J z) + dH qd = G_M qd_M is solved for z in the least-squares sense with
-    the printed right-hand side of (27); singular where rank(H_Mm N_J) < 3, i.e. det A = 0.
-    """
-
-    def acceleration(self, Q: Quantities, inp: LawInput) -> np.ndarray:
-        J, H = Q.J_m, Q.H_Mm
-        J_pinv = np.linalg.pinv(J)
-        N_J = np.eye(9) - J_pinv @ J
-        primary = J_pinv @ (inp.ee_acceleration_ref - Q.dJ_qd)  # (26) [rad/s^2]
-        wrench = self.gains.G_M * Q.qd_M - Q.dH_Mm_qd + H @ (J_pinv @ Q.dJ_qd)  # [N m]
-        return primary + N_J @ (np.linalg.pinv(H @ N_J) @ wrench)
 
 
 @dataclass
@@ -126,18 +109,21 @@ def sigma_ratio(A: np.ndarray) -> float:
 
 
 def run_sim(
-    model, sim: int, end_time: float, sample_every: int, vsc_variant: str, progress: bool
+    model, sim: int, end_time: float, sample_every: int, null_space: str, progress: bool
 ) -> Run:
     law, length, switch = SIMS[sim]
     switching = (
         SwitchingSpec(mode="manual", t_in=switch[0], t_out=switch[1]) if switch else SwitchingSpec()
     )
-    config = ControllerConfig(law=law, path=PathSpec(length_m=length), switching=switching)
+    config = ControllerConfig(
+        law=law,
+        path=PathSpec(length_m=length),
+        switching=switching,
+        null_space=null_space,
+    )
     params = PlantParams.from_model(model)
     plant = FlexibleJointPlant(model, params, Q0)
     ctrl = Controller(model, config, Q0)
-    if vsc_variant == "restricted":
-        ctrl.laws[Mode.VSC] = RestrictedVibrationSuppression(config.gains)
     run = Run(sim=sim, law=law, length_m=length)
     run.measures = {name: [] for name in MEASURE_NAMES}
     dt_ns = round(params.dt * 1e9)
@@ -291,9 +277,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sample-every", type=int, default=100, help="steps between samples")
     p.add_argument(
         "--vsc",
-        choices=("printed", "restricted"),
+        choices=NULL_SPACES,
         default="printed",
-        help="null-space inverse of vsc (27): H_Mm^+ as printed or N_J (H_Mm N_J)^+",
+        help="null-space form of vsc (27) and rmc (24), ControllerConfig.null_space: printed, "
+        "restricted (task priority) or restricted_printed (N_J (H_Mm N_J)^+ with the "
+        "printed right-hand side)",
     )
     p.add_argument("--figure", type=Path, default=None, help="write the figure (PNG) here")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")

@@ -19,6 +19,7 @@ jem_controller:
   ros__parameters:
     wait_for_subscribers: 1       # the recorder: it records from the first state on
     law: rmc
+    null_space: printed           # rmc (24) as printed: the restricted forms fail from t = 0 (docs/controller.md)
     path:
       length_m: 1.0
 jem_recorder:

@@ -21,6 +21,8 @@ jem_controller:
   ros__parameters:
     wait_for_subscribers: 1       # the recorder: it records from the first state on
     law: mcc
+    null_space: printed           # vsc (27) outside the mcc window, as printed: the restricted
+                                  # forms fail from t = 0 here (docs/controller.md)
     path:
       length_m: 3.0
     gains:

@@ -14,6 +14,10 @@ import numpy as np
 LAWS = ("rmc", "vsc", "mcc")
 BACKENDS = ("compiled", "reference")  # the C++ step (jem_core) or the Python reference
 D_MC_SIGNS = ("damping", "printed")
+# Null-space term of vsc (27) and rmc (24): as printed; the restricted (task-priority)
+# inverse that meets both constraints exactly; or the restricted inverse with the printed
+# right-hand side (docs/controller.md, "The null-space forms").
+NULL_SPACES = ("printed", "restricted", "restricted_printed")
 SWITCHING_MODES = ("none", "manual", "auto")
 # Singularity measures the supervisor can switch on (see measures.py for each definition).
 MEASURES = (
@@ -186,6 +190,12 @@ class ControllerConfig:
 
     backend: "compiled" runs the step in C++ (:mod:`jem_core`), "reference" in the Python
     modules of this package (same results to round-off; for debugging and for reading).
+    null_space: the null-space term of the base law, rmc (24) or vsc (27) (for law "mcc",
+    of its vsc phases; mcc's own step (18) has none): "printed" as the paper prints it;
+    "restricted", N_J (H_Mm N_J)^+ and N_H (J_m N_H)^+ with the task-priority right-hand
+    side, which meet both constraints exactly; "restricted_printed", the same inverses with
+    the printed right-hand side. Both restricted forms are singular where
+    det [J_m; H_Mm] = 0.
     """
 
     law: str = "vsc"
@@ -194,10 +204,12 @@ class ControllerConfig:
     switching: SwitchingSpec = field(default_factory=SwitchingSpec)
     divergence: DivergenceSpec = field(default_factory=DivergenceSpec)
     backend: str = "compiled"
+    null_space: str = "printed"
 
     def __post_init__(self) -> None:
         _choice("law", self.law, LAWS)
         _choice("backend", self.backend, BACKENDS)
+        _choice("null_space", self.null_space, NULL_SPACES)
         if self.law == "mcc" and self.switching.mode == "none":
             raise ConfigError("switching.mode: law 'mcc' needs 'manual' or 'auto', got 'none'")
         if self.law != "mcc" and self.switching.mode != "none":

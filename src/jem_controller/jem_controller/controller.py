@@ -100,8 +100,8 @@ class Controller:
         self.supervisor = Supervisor(config.switching, base_mode=base)
         g = config.gains
         self.laws: dict[Mode, Law] = {
-            Mode.RMC: ReactionlessMotionControl(g),
-            Mode.VSC: VibrationSuppressionControl(g),
+            Mode.RMC: ReactionlessMotionControl(g, config.null_space),
+            Mode.VSC: VibrationSuppressionControl(g, config.null_space),
             Mode.MCC: MomentumConservationControl(g),
         }
         self.detector = DivergenceDetector(config.divergence)
@@ -268,6 +268,7 @@ def _compiled_core(model: pin.Model, config: ControllerConfig, q_init: np.ndarra
 
     s = jem_core.ControllerSettings()
     s.law = getattr(jem_core.Law, config.law)
+    s.null_space = getattr(jem_core.NullSpace, config.null_space)
     g = config.gains
     s.K_p, s.K_d, s.G_M, s.G_m, s.D_m = g.K_p, g.K_d, g.G_M, g.G_m, g.D_m
     s.d_mc_signed = g.d_mc_signed

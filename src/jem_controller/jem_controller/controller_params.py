@@ -17,6 +17,7 @@ from jem_controller.config import (
     D_MC_SIGNS,
     LAWS,
     MEASURES,
+    NULL_SPACES,
     SWITCHING_MODES,
     ConfigError,
     ControllerConfig,
@@ -54,6 +55,16 @@ SPECS: tuple[ParamSpec, ...] = (
         "implementation of the step: compiled (C++, jem_core) or reference (the Python modules "
         "the docs describe; same results to round-off, ~10x slower)",
         choices=BACKENDS,
+    ),
+    ParamSpec(
+        "null_space",
+        "string",
+        _D.null_space,
+        "null-space term of rmc (24) / vsc (27), also in mcc's vsc phases: printed; restricted "
+        "(N_H (J_m N_H)^+ / N_J (H_Mm N_J)^+, task priority: both constraints exact); "
+        "restricted_printed (those inverses, the printed right-hand side). Both restricted "
+        "forms are singular at det A = 0",
+        choices=NULL_SPACES,
     ),
     # Gains (section 5.1), diagonal matrices as vectors.
     ParamSpec(
@@ -299,6 +310,7 @@ def build_config(values: Mapping[str, Any]) -> ControllerConfig:
         return ControllerConfig(
             law=v["law"],
             backend=v["backend"],
+            null_space=v["null_space"],
             gains=Gains(
                 K_p=v["gains.K_p"],
                 K_d=v["gains.K_d"],

@@ -124,6 +124,9 @@ NB_MODULE(_core, m) {
 
   nb::enum_<jem::LawId>(m, "Law").value("rmc", jem::LawId::RMC).value("vsc", jem::LawId::VSC)
     .value("mcc", jem::LawId::MCC);
+  nb::enum_<jem::NullSpace>(m, "NullSpace")
+    .value("printed", jem::NullSpace::Printed).value("restricted", jem::NullSpace::Restricted)
+    .value("restricted_printed", jem::NullSpace::RestrictedPrinted);
   nb::enum_<jem::SwitchMode>(m, "SwitchMode")
     .value("none", jem::SwitchMode::None).value("manual", jem::SwitchMode::Manual)
     .value("auto", jem::SwitchMode::Auto);
@@ -131,6 +134,7 @@ NB_MODULE(_core, m) {
   nb::class_<ControllerSettings>(m, "ControllerSettings", "jem_controller.config, flattened.")
     .def(nb::init<>())
     .def_rw("law", &ControllerSettings::law)
+    .def_rw("null_space", &ControllerSettings::null_space)
     .def_rw("K_p", &ControllerSettings::K_p)
     .def_rw("K_d", &ControllerSettings::K_d)
     .def_rw("G_M", &ControllerSettings::G_M)

@@ -282,20 +282,37 @@ Vec9 ControllerCore::law_acceleration(LawId law, const Vec6 & aref, const Vec3 &
   const auto qd_M = Q.v.head<3>();
   bool singular = false;
   Vec9 qdd;
+  // jem_controller.laws.vsc / .rmc: the bracket is the task-priority one for "restricted",
+  // the printed one otherwise; the inverse is the printed one for "printed" only.
+  const bool priority_rhs = s_.null_space == NullSpace::Restricted;
+  const bool printed_inverse = s_.null_space == NullSpace::Printed;
   if (law == LawId::VSC) {  // (26)-(27)
     const Eigen::Matrix<double, 9, 6> J_pinv = J_pinv_from_qr(singular);
     const Mat9 N_J = Mat9::Identity() - J_pinv * Q.J_m;
     const Vec9 primary = J_pinv * (aref - Q.dJ_qd);
-    const Vec3 wrench = s_.G_M.cwiseProduct(qd_M) - Q.dH_Mm_qd + Q.H_Mm * (J_pinv * Q.dJ_qd);
-    const Eigen::Matrix<double, 9, 3> H_pinv = right_pinv_fixed(Q.H_Mm, singular);
-    qdd = primary + N_J * (H_pinv * wrench);
+    const Vec3 wrench =
+      priority_rhs ? Vec3(s_.G_M.cwiseProduct(qd_M) - Q.dH_Mm_qd - Q.H_Mm * primary)
+                   : Vec3(s_.G_M.cwiseProduct(qd_M) - Q.dH_Mm_qd + Q.H_Mm * (J_pinv * Q.dJ_qd));
+    Eigen::Matrix<double, 9, 3> inverse;
+    if (printed_inverse) {
+      inverse = right_pinv_fixed(Q.H_Mm, singular);
+    } else {
+      inverse = right_pinv_fixed(Mat39(Q.H_Mm * N_J), singular);
+    }
+    qdd = primary + N_J * (inverse * wrench);
   } else if (law == LawId::RMC) {  // (23)-(24)
     const Eigen::Matrix<double, 9, 3> H_pinv = right_pinv_fixed(Q.H_Mm, singular);
     const Mat9 N_H = Mat9::Identity() - H_pinv * Q.H_Mm;
     const Vec9 primary = H_pinv * (s_.G_M.cwiseProduct(qd_M) - Q.dH_Mm_qd);
-    const Vec6 task = aref - Q.dJ_qd + Q.J_m * (H_pinv * Q.dH_Mm_qd);
-    const Eigen::Matrix<double, 9, 6> J_pinv = J_pinv_from_qr(singular);
-    qdd = primary + N_H * (J_pinv * task);
+    const Vec6 task = priority_rhs ? Vec6(aref - Q.dJ_qd - Q.J_m * primary)
+                                   : Vec6(aref - Q.dJ_qd + Q.J_m * (H_pinv * Q.dH_Mm_qd));
+    Eigen::Matrix<double, 9, 6> inverse;
+    if (printed_inverse) {
+      inverse = J_pinv_from_qr(singular);
+    } else {
+      inverse = right_pinv_fixed(Mat69(Q.J_m * N_H), singular);
+    }
+    qdd = primary + N_H * (inverse * task);
   } else {  // mcc (18)-(20)
     Mat89 A;
     A << Q.J_m, Q.H_bm.bottomRows<2>();

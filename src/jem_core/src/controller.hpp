@@ -27,6 +27,8 @@ using Mat89 = Eigen::Matrix<double, 8, 9>;
 using Mat9 = Eigen::Matrix<double, 9, 9>;
 
 enum class LawId { RMC = 0, VSC = 1, MCC = 2 };
+// jem_controller.config.NULL_SPACES: the null-space term of vsc (27) and rmc (24).
+enum class NullSpace { Printed = 0, Restricted = 1, RestrictedPrinted = 2 };
 enum class SwitchMode { None = 0, Manual = 1, Auto = 2 };
 // Order of jem_controller.config.MEASURES and of the Measures fields after det_a.
 enum class MeasureId {
@@ -36,6 +38,7 @@ enum class MeasureId {
 
 struct ControllerSettings {
   LawId law = LawId::VSC;
+  NullSpace null_space = NullSpace::Printed;
   Vec6 K_p, K_d;
   Vec3 G_M;
   Vec2 G_m;

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jem_controller.config import Gains
+from jem_controller.config import NULL_SPACES, ConfigError, Gains
 from jem_controller.path import Reference, orientation_error
 from jem_controller.quantities import Quantities
 from jem_msgs_py.status import Mode
@@ -72,8 +72,13 @@ class Law(ABC):
     name: str
     mode: Mode
 
-    def __init__(self, gains: Gains) -> None:
+    def __init__(self, gains: Gains, null_space: str = "printed") -> None:
+        """``null_space``: the form of the null-space term of vsc (27) and rmc (24),
+        "printed" or "restricted" (see those modules); mcc (18) has none and ignores it."""
+        if null_space not in NULL_SPACES:
+            raise ConfigError(f"null_space: {null_space!r} is not one of {', '.join(NULL_SPACES)}")
         self.gains = gains
+        self.null_space = null_space
 
     @abstractmethod
     def acceleration(self, Q: Quantities, inp: LawInput) -> np.ndarray:
