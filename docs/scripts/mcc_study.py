@@ -1,0 +1,173 @@
+#!/usr/bin/env python3
+"""mcc examined: the frame of the held momentum, the neglected H_Mm^T qdd_M, the ringing.
+
+Runs a scenario file (default: Sim 4, mcc from 8 to 15 s) as the offline runner steps it,
+without ROS or bag (the braked arm, the configured backends), and samples every
+``--sample-every`` steps:
+
+- the mini-arm momentum p_m (eq. (19), inertial frame) and the same vector in the frame of
+  joint 6 (z_b = z6, the mini-arm base frame the paper's notation suggests) and of joint 3
+  (the macro arm's tip, which carries the mini arm): mcc holds the y, z rows of the inertial
+  one (x is free); the report shows how far each component drifts from its value at t_in
+  while mcc runs;
+- the neglected term of the lower rows of (17): the controller assumes qdd_M ~ 0, the plant
+  has H_Mm^T qdd_M. With qdd from central differences of the sampled velocities, the script
+  reports |H_Mm^T qdd_M| / |H_m qdd_m| and the momentum-rate error it leaves,
+  |d/dt p_m,yz - W_m^ref| against |W_m^ref| (eq. (20));
+- the deflections of j2, j3 (motor side held at q0) in 5 s windows, to show where they grow.
+
+Run::
+
+    python docs/scripts/mcc_study.py                                  # Sim 4
+    python docs/scripts/mcc_study.py --scenario params/scenarios/sim3.yaml  # the vsc baseline
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from jem_controller.controller import Controller
+from jem_controller.controller_params import build_config, resolve_values
+from jem_controller.quantities import QuantityEvaluator
+from jem_controller.runner.plant_setup import plant_setup
+from jem_controller.runner.scenario import load_scenario
+from jem_dynamics_sim.brakes import BrakedArm
+from jem_dynamics_sim.model import Q0
+from jem_msgs_py.params import ParamError
+from jem_msgs_py.status import Mode
+
+ROOT = Path(__file__).resolve().parents[2]
+BASE_JOINT = 6  # j6: its z axis is z6, the mini-arm base frame's z_b
+TIP_JOINT = 3  # j3: its frame carries the mini arm's root j4 (moves with the flexible joints only)
+
+
+def run(scenario_path: Path, end_time: float, every: int) -> dict[str, np.ndarray]:
+    """Closed loop of the scenario; samples at every ``every``-th step (and its neighbours)."""
+    scenario = load_scenario(scenario_path)
+    setup = plant_setup(scenario.plant)
+    config = build_config(resolve_values(scenario.controller))
+    plant = BrakedArm(setup.model, setup.config.plant, setup.config.q0)
+    evaluator = QuantityEvaluator(setup.model)
+    data = setup.model.createData()
+    dt = setup.dt_ns * 1e-9
+    n = min(setup.n_states, round(end_time / dt) + 1)
+    ctrl = None
+    rows: list[list[float]] = []
+    hold = np.full(3, np.nan)
+    prev_v = None
+    pending = None  # (t, q, v, mode, previous v, hold): waits for the next velocity
+    for k in range(n):
+        q, v = plant.q, plant.v
+        t = k * dt
+        if ctrl is None:
+            ctrl = Controller(setup.model, config, q)
+        out = ctrl.step(t, q, v)
+        if out.switched and ctrl.mode == Mode.MCC:
+            hold = np.array(ctrl.events[-1].momentum_hold)
+        if pending is not None:
+            pt, pq, pv, pmode, pprev, phold = pending
+            qdd = (v - pprev) / (2.0 * dt)  # central difference at the sampled step
+            Q = evaluator.evaluate(pq, pv)
+            pin.forwardKinematics(setup.model, data, pq)
+            R_b = data.oMi[BASE_JOINT].rotation
+            R_tip = data.oMi[TIP_JOINT].rotation
+            neglected = Q.H_Mm.T @ qdd[:3]  # [N m]
+            inertia = Q.H_m @ qdd[3:]
+            p_rate = Q.H_bm @ qdd[3:] + Q.dH_bm_qd  # d/dt p_m [N]
+            w_ref = config.gains.G_m * (phold[1:] - Q.p_m[1:])  # (20) [N]
+            rows.append(
+                [
+                    pt,
+                    float(pmode),
+                    *Q.p_m,
+                    *(R_b.T @ Q.p_m),
+                    *(R_tip.T @ Q.p_m),
+                    *np.rad2deg(pq[:3] - Q0[:3]),
+                    float(np.linalg.norm(neglected)),
+                    float(np.linalg.norm(inertia)),
+                    float(np.linalg.norm(p_rate[1:] - w_ref)),
+                    float(np.linalg.norm(w_ref)),
+                ]
+            )
+            pending = None
+        if k % every == 0 and k > 0:
+            pending = (t, q, v, int(ctrl.mode), prev_v, hold.copy())
+        prev_v = v
+        if out.diverged is not None:
+            print(f"diverged: {out.diverged}")
+            break
+        if k + 1 == n:
+            break
+        plant.step(setup.applied_tau(out.tau))
+    cols = ["t", "mode", "px", "py", "pz", "pbx", "pby", "pbz", "ptx", "pty", "ptz"]
+    cols += ["d1", "d2", "d3"]
+    cols += ["neg", "inert", "rate_err", "w_ref"]
+    arr = np.array(rows) if rows else np.zeros((0, len(cols)))
+    return {c: arr[:, i] for i, c in enumerate(cols)} | {"events": ctrl.events}
+
+
+def report(s: dict[str, np.ndarray]) -> None:
+    t, mcc = s["t"], s["mode"] == float(Mode.MCC)
+    print("switches:", ", ".join(f"{e.t:.3f} s -> {Mode(e.to_mode).name}" for e in s["events"]))
+    if mcc.any():
+        first = int(np.argmax(mcc))
+        print(f"momentum while mcc runs ({mcc.sum()} samples from {t[first]:.2f} s) [kg m/s]:")
+        frames = (
+            ("inertial", ("px", "py", "pz")),
+            ("j6 frame", ("pby", "pbz")),
+            ("j3 frame", ("pty", "ptz")),
+        )
+        for label, keys in frames:
+            for key in keys:
+                x = s[key][mcc]
+                print(
+                    f"  {label} {key[-1]}: at entry {x[0]:+.4f}, range {x.min():+.4f} .. "
+                    f"{x.max():+.4f} (drift {np.abs(x - x[0]).max():.4f})"
+                )
+        ratio = s["neg"][mcc] / np.maximum(s["inert"][mcc], 1e-300)
+        print(
+            "|H_Mm^T qdd_M| / |H_m qdd_m| while mcc runs: median "
+            f"{np.median(ratio):.3g}, max {ratio.max():.3g}"
+        )
+        print(
+            f"|d/dt p_yz - W_ref| [N]: median {np.median(s['rate_err'][mcc]):.3g}, max "
+            f"{s['rate_err'][mcc].max():.3g}; |W_ref| median {np.median(s['w_ref'][mcc]):.3g}"
+        )
+    ratio_all = s["neg"] / np.maximum(s["inert"], 1e-300)
+    print(f"|H_Mm^T qdd_M| / |H_m qdd_m| over the run: median {np.median(ratio_all):.3g}")
+    print("max |deflection| [deg] per 5 s window:   j2      j3")
+    for lo in np.arange(0.0, t.max() if len(t) else 0.0, 5.0):
+        w = (t >= lo) & (t < lo + 5.0)
+        if w.any():
+            print(
+                f"  {lo:4.0f} - {lo + 5:4.0f} s {np.abs(s['d2'][w]).max():16.3f} "
+                f"{np.abs(s['d3'][w]).max():7.3f}"
+            )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", type=Path, default=ROOT / "params" / "scenarios" / "sim4.yaml")
+    p.add_argument("--end-time", type=float, default=40.0, help="simulated time [s]")
+    p.add_argument("--sample-every", type=int, default=10, help="steps between samples")
+    a = p.parse_args(argv)
+    if a.sample_every < 1 or a.end_time <= 0.0:
+        print("mcc_study: --sample-every must be >= 1 and --end-time > 0", file=sys.stderr)
+        return 2
+    try:
+        samples = run(a.scenario, a.end_time, a.sample_every)
+    except (OSError, ParamError, ValueError) as exc:
+        print(f"mcc_study: {exc}", file=sys.stderr)
+        return 2
+    print(f"scenario: {a.scenario.name}, {a.end_time:g} s, a sample every {a.sample_every} steps")
+    report(samples)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
