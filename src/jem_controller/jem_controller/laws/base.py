@@ -73,8 +73,9 @@ class Law(ABC):
     mode: Mode
 
     def __init__(self, gains: Gains, null_space: str = "printed") -> None:
-        """``null_space``: the form of the null-space term of vsc (27) and rmc (24),
-        "printed" or "restricted" (see those modules); mcc (18) has none and ignores it."""
+        """``null_space``: the form of the null-space term of vsc (27) and rmc (24), one of
+        :data:`jem_controller.config.NULL_SPACES` (see those modules); mcc (18) has none
+        and ignores it."""
         if null_space not in NULL_SPACES:
             raise ConfigError(f"null_space: {null_space!r} is not one of {', '.join(NULL_SPACES)}")
         self.gains = gains
