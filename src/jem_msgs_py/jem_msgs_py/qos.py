@@ -44,3 +44,13 @@ DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+# /tf as tf2_ros's TransformBroadcaster offers it; /tf_static and /robot_description
+# latched (tf2_ros's StaticTransformBroadcaster, robot_state_publisher), so a late
+# subscriber (Foxglove, ros2 bag play's listeners) gets the arm.
+TF_QOS = stream_qos(depth=100)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)

@@ -19,6 +19,10 @@ STATUS = "controller/status"  # std_msgs/Float64MultiArray, layout in jem_msgs_p
 MODE = "controller/mode"  # std_msgs/String, active law, on change
 CLOCK = "/clock"  # rosgraph_msgs/Clock, sim time (lockstep)
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+# Written into the bags (and served by jem_view) from the joint states: the arm to look at.
+TF = "/tf"  # tf2_msgs/TFMessage, jem_base -> link1 -> ... -> link12 (jem_msgs_py.transforms)
+TF_STATIC = "/tf_static"  # tf2_msgs/TFMessage, the URDF's fixed joints (link12 -> tool)
+ROBOT_DESCRIPTION = "/robot_description"  # std_msgs/String, the URDF, latched
 
 # Node names: also the top-level keys of the params YAML files.
 PLANT_NODE = "jem_plant"
@@ -26,9 +30,11 @@ CONTROLLER_NODE = "jem_controller"
 RECORDER_NODE = "jem_recorder"
 REPLAY_NODE = "jem_replay"
 HIL_BRIDGE_NODE = "jem_hil_bridge"
+VIEW_NODE = "jem_view"
 
 # Frame ids stamped on the messages.
-BASE_FRAME = "jem_base"  # inertial frame, fixed to the JEM mounting surface
+BASE_FRAME = "jem_base"  # inertial frame, fixed to the JEM mounting surface; the URDF's root
+TOOL_FRAME = "tool"  # the end effector: the frame of controller/ee_pose
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"j{i}" for i in range(1, 13))
 PASSIVE_JOINT_NAMES: tuple[str, ...] = JOINT_NAMES[:3]

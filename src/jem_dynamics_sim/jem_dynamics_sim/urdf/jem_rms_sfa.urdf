@@ -9,9 +9,9 @@
      limits (j7-j12) are placeholders. Joint stiffness and damping are plant parameters
      (PlantParams, the paper's section 5.1), not URDF data. -->
 <robot name="jem_rms_sfa">
-  <link name="base_link"/>
+  <link name="jem_base"/>
   <joint name="j1" type="revolute">
-    <parent link="base_link"/>
+    <parent link="jem_base"/>
     <child link="link1"/>
     <origin xyz="0 0 0.3" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>

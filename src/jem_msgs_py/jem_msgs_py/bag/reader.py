@@ -197,19 +197,28 @@ class BagReader:
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[DecodedMessage]:
         """``DecodedMessage(topic, message, log_time_ns)`` (a tuple), in log-time order,
-        deserialised with ``rclpy.serialization``."""
+        deserialised with ``rclpy.serialization`` (``tf2_msgs/msg/TFMessage``, when no
+        tf2_msgs package is installed, by :func:`jem_msgs_py.transforms.decode_tf_message`)."""
         from rclpy.serialization import deserialize_message
 
-        classes: dict[str, type] = {}
+        from jem_msgs_py import transforms
+
+        classes: dict[str, Any] = {}
         for topic, msg_type, data, log_time in self.messages(topics):
             cls = classes.get(msg_type)
             if cls is None:
                 try:
                     cls = classes[msg_type] = schemas.message_class(msg_type)
                 except schemas.SchemaError as exc:
-                    raise BagError(f"{self.mcap_path}: {exc}") from None
+                    if msg_type != transforms.TF_TYPE:
+                        raise BagError(f"{self.mcap_path}: {exc}") from None
+                    cls = classes[msg_type] = transforms.decode_tf_message  # no tf2_msgs here
             try:
-                msg = deserialize_message(data, cls)
+                msg = (
+                    cls(data)
+                    if cls is transforms.decode_tf_message
+                    else deserialize_message(data, cls)
+                )
             except Exception as exc:
                 raise BagError(
                     f"{self.mcap_path}: message on {topic} does not decode as {msg_type} "

@@ -17,7 +17,9 @@ decode.
 
 The type hash (``RIHS01_<sha256>``, REP-2011) comes from the type-description
 JSON that rosidl installs next to each ``.msg``; it is the hash rmw announces
-for the type, so it equals what a live publisher reports.
+for the type, so it equals what a live publisher reports. ``share/tf2_msgs`` beside
+this module holds the official ``TFMessage.msg`` and its hash (no ``tf2_msgs``
+package is installed in a virtual environment); an installed one comes first.
 """
 
 from __future__ import annotations
@@ -86,6 +88,9 @@ def _share_candidates(package: str) -> list[Path]:
     if spec is not None and spec.origin:
         # <prefix>/lib/pythonX.Y/site-packages/<pkg>/__init__.py -> <prefix>
         roots.append(Path(spec.origin).resolve().parents[4])
+    # Last: the definitions this package ships for types without a Python wheel here
+    # (tf2_msgs/msg/TFMessage: the bags' /tf, written by our own encoder).
+    roots.append(Path(__file__).resolve().parent)
     return [root / "share" / package for root in roots]
 
 
