@@ -18,7 +18,10 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PARAMS_DIR = REPO_ROOT / "params"
@@ -30,6 +33,7 @@ CONSOLE_SCRIPTS = (
     "jem_replay",
     "jem_bag",
     "jem_plot",
+    "jem_view",
     "jem_sim",
     "jem_hil_bridge",
     "jem_hil_target",
@@ -259,3 +263,26 @@ def start_bridge_to_socket(
     )
     bridge = run_node("jem_hil_bridge", "--ros-args", "--params-file", str(path))
     return bridge, target, port
+
+
+def stream_records(mcap: Path) -> list[tuple[str, int]]:
+    """(topic, log time) of every message record in file order (no index used)."""
+    channels: dict[int, str] = {}
+    out = []
+    with open(mcap, "rb") as fh:
+        for record in StreamReader(fh, skip_magic=False).records:
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message):
+                out.append((channels[record.channel_id], record.log_time))
+    return out
+
+
+def assert_log_time_order(mcap: Path) -> list[tuple[str, int]]:
+    """The records in file order have non-decreasing log times (``mcap doctor
+    --strict-message-order``); returns them."""
+    records = stream_records(mcap)
+    times = np.array([t for _, t in records], dtype=np.int64)
+    back = np.flatnonzero(np.diff(times) < 0)
+    assert back.size == 0, [records[i : i + 2] for i in back[:5]]
+    return records

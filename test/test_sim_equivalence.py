@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import PARAMS_DIR, ros_env, run_cli
+from helpers import PARAMS_DIR, assert_log_time_order, ros_env, run_cli
 
 from jem_msgs_py import topics
 from jem_msgs_py.bag import BagReader
@@ -91,3 +91,15 @@ def test_offline_and_lockstep_runs_are_bitwise_equal(tmp_path: Path, ros_domain:
         with BagReader(bag) as reader:
             log_times[mode] = [log for _, _, log in reader.decoded([status_topic])]
     assert sorted(log_times["ros"]) == log_times["offline"] == [k * 1_000_000 for k in range(STEPS)]
+
+    # Both files are in log-time order (the recorder's reorder buffer), and both hold the
+    # same /tf: the recorder's from the joint states it received, the runner's from its own.
+    tf_payloads = {}
+    for mode, bag in runs.items():
+        assert_log_time_order(next(bag.glob("*.mcap")))
+        with BagReader(bag) as reader:
+            tf_payloads[mode] = [
+                (log, bytes(data)) for _, _, data, log in reader.messages([topics.TF])
+            ]
+    assert len(tf_payloads["offline"]) == int(END_TIME_S * 100) + 1
+    assert tf_payloads["ros"] == tf_payloads["offline"]

@@ -37,8 +37,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from jem_msgs_py import qos as wire_qos
 from jem_msgs_py import topics as wire
+from jem_msgs_py import transforms as tf
 from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag import schemas
 from jem_msgs_py.bag.errors import BagError
@@ -46,6 +49,7 @@ from jem_msgs_py.bag.select import TopicSelector
 from jem_msgs_py.bag.sink import RecordingSink
 from jem_msgs_py.bag.writer import BagWriter
 from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_main
+from jem_msgs_py.state_cdr import JointStateBytes
 from jem_msgs_py.take import take_pending
 
 DEFAULT_TOPICS = ("/jem/**", "/diagnostics", "/clock")
@@ -126,6 +130,31 @@ SPECS: tuple[ParamSpec, ...] = (
         range=(4096, 1 << 30),
     ),
     ParamSpec("compression", "string", "zstd", "chunk compression", choices=("zstd", "none")),
+    ParamSpec(
+        "reorder_window_s",
+        "double",
+        1.0,
+        "messages are held until the newest log time is this far past theirs, then written "
+        "in log-time order (the file stays in log-time order) [s of log time]",
+        range=(0.0, 60.0),
+    ),
+    ParamSpec(
+        "transforms",
+        "bool",
+        True,
+        "write /tf (from the joint_states topic at tf_rate_hz), /tf_static and "
+        "/robot_description (the URDF of urdf_path) into the bag",
+    ),
+    ParamSpec(
+        "tf_rate_hz",
+        "double",
+        100.0,
+        "rate of /tf in the joint states' stamps (0: every joint state) [Hz]",
+        range=(0.0, 10000.0),
+    ),
+    ParamSpec(
+        "urdf_path", "string", "", "URDF of the arm for the transforms (empty: the shipped one)"
+    ),
 )
 
 DESCRIPTION = (
@@ -226,8 +255,14 @@ class Recorder:
         except BagError as exc:
             raise ParamError(f"parameter 'output': {exc}") from None
         self.bag_dir = writer.bag_dir
+        self.transforms = bag_transforms(params)
         self.sink = RecordingSink(
-            writer, params["time_source"], stamp_selector.wants, parse_pairs(params["stamp_pairs"])
+            writer,
+            params["time_source"],
+            stamp_selector.wants,
+            parse_pairs(params["stamp_pairs"]),
+            reorder_window_ns=round(params["reorder_window_s"] * 1e9),
+            derive=None if self.transforms is None else _TfFromStates(self.transforms),
         )
         self._subs: dict[str, Any] = {}  # topic -> subscription
         self._sub_qos: dict[str, Any] = {}
@@ -235,6 +270,16 @@ class Recorder:
         self._declared: set[str] = set()
         self._warned: set[str] = set()
         self._received: dict[str, int] = {}
+        self._own: dict[str, tuple[str, Any]] = {}  # topics the recorder writes itself
+        self._own_written = 0
+        if self.transforms is not None:
+            self._own = tf.bag_topics()
+            for name, (msg_type, profile) in self._own.items():
+                self.sink.declare(name, msg_type, [md.qos_to_dict(profile)], "")
+            # Logged at the first stamp (unstamped messages wait for it), before the states.
+            for name, data in self.transforms.start_messages(0):
+                self.sink.put(name, data, time.time_ns())
+                self._own_written += 1
         if params["contract_topics"]:
             for name, (msg_type, profile) in contract_topics().items():
                 if self.selector.wants(name):
@@ -285,6 +330,11 @@ class Recorder:
             self.log.warning(text)
 
     def _subscribe(self, name: str, msg_type: str, profile: Any) -> None:
+        if name in self._own:
+            self._warn_once(
+                name, f"{name}: written by the recorder itself (transforms), not subscribed"
+            )
+            return
         try:
             cls = schemas.message_class(msg_type)
             schemas.full_definition(msg_type)
@@ -356,17 +406,50 @@ class Recorder:
 
     def finish(self) -> int:
         self.sink.close()
-        total = sum(self._received.values())
+        total = sum(self._received.values()) + self._own_written
         if self.sink.error is not None:
             print(f"jem_recorder: bag {self.bag_dir}: {self.sink.error}", file=sys.stderr)
             return 1
         print(
             f"jem_recorder: wrote {self.sink.written} of {total} received messages on "
             f"{len(self._declared)} topics to {self.bag_dir} (max writer backlog "
-            f"{self.sink.max_backlog})",
+            f"{self.sink.max_backlog}; {self.sink.derived} /tf written; "
+            f"{self.sink.late} logged late)",
             file=sys.stderr,
         )
         return 0 if self.sink.written == total else 1
+
+
+def bag_transforms(params: dict[str, Any]) -> tf.BagTransforms | None:
+    """The transforms the recorder writes (None: parameter ``transforms`` false)."""
+    if not params["transforms"]:
+        return None
+    try:
+        return tf.BagTransforms(
+            tf.urdf_text(params["urdf_path"]), params["tf_rate_hz"], wire.JOINT_NAMES
+        )
+    except tf.UrdfError as exc:
+        raise ParamError(f"parameter 'urdf_path': {exc}") from None
+
+
+class _TfFromStates:
+    """The sink's ``derive``: a ``/tf`` for each joint state the schedule picks."""
+
+    def __init__(self, transforms: tf.BagTransforms) -> None:
+        self.transforms = transforms
+        self.topic = wire.resolve(wire.JOINT_STATES)
+        self.reader = JointStateBytes(wire.JOINT_NAMES)
+
+    def __call__(self, topic: str, data: bytes) -> list[tuple[str, bytes]]:
+        if topic != self.topic:
+            return []
+        state = self.reader.read(data)
+        if state is None:  # not the plant's layout (or not finite): no transform from it
+            return []
+        stamp, position = state[0], state[1]
+        if not self.transforms.schedule.due(stamp):
+            return []
+        return [(wire.TF, self.transforms.tf(np.array([stamp]), position[None])[0])]
 
 
 def _never_called(_data: bytes) -> None:  # pragma: no cover (no executor spins)

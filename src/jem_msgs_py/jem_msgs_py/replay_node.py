@@ -35,6 +35,7 @@ from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_m
 PROG = "jem_replay"
 ACK_TIMEOUT_S = 5.0  # [s] at the end, wait this long at most for reliable acknowledgements
 UNKNOWN_DEPTH = 1000  # [messages] publisher history when the recording has none
+_DERIVED = frozenset({wire.TF, wire.TF_STATIC})  # tf2_msgs: replayed only where installed
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("bag", "string", "", "bag folder or .mcap file (the BAG argument overrides it)"),
@@ -127,11 +128,17 @@ class Player:
                 f"parameter 'topics': none of the bag's topics match ({', '.join(infos)})"
             )
         self.publishers = {}
-        for name in self.topics:
+        for name in list(self.topics):
             try:
                 cls = schemas.message_class(infos[name].type)
             except schemas.SchemaError as exc:
-                raise BagError(f"{reader.mcap_path}: topic {name}: {exc}") from None
+                if name not in _DERIVED:
+                    raise BagError(f"{reader.mcap_path}: topic {name}: {exc}") from None
+                # /tf of a bag is tf2_msgs, which has no Python package here: jem_view
+                # derives the transforms from the replayed joint states instead.
+                node.get_logger().warning(f"{name}: {exc}; not replayed")
+                self.topics.remove(name)
+                continue
             self.publishers[name] = node.create_publisher(cls, name, publisher_qos(infos[name]))
         self.first_log_ns = reader.start_ns + round(params["start_offset_s"] * 1e9)
         self.clock_pub = None

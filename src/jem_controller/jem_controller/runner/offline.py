@@ -16,7 +16,11 @@ run of the same scenario. The per-step messages are encoded straight from the ar
 (:class:`jem_controller.runner.step_messages.StepMessages`: the bytes rclpy gives for
 the nodes' messages, padding aside), the rare ones (mode, diagnostics) by
 :func:`jem_msgs_py.cdr.serialize`, and written with the compiled MCAP backend into the
-same rosbag2 layout, log time = sim time, so the file is in log-time order.
+same rosbag2 layout, log time = sim time, so the file is in log-time order. As the
+recorder does (its parameters from the scenario's ``jem_recorder`` section), the bag
+starts with ``/robot_description`` and ``/tf_static`` and gets a ``/tf`` from the joint
+states at ``tf_rate_hz`` (:class:`jem_msgs_py.transforms.BagTransforms`), written after
+the step's controller messages.
 
 When the measurement is the plant state itself (no sensor noise or quantisation, brakes
 released, both steps compiled: :func:`fused_loop_possible`), steps 1-4 run in C++ in chunks
@@ -44,13 +48,14 @@ from jem_controller.controller_params import resolve_values
 from jem_controller.divergence import Divergence
 from jem_controller.runner.chunk_messages import ChunkMessages
 from jem_controller.runner.plant_setup import PlantSetup
-from jem_controller.runner.recording import declare_topics, recorded_topics
+from jem_controller.runner.recording import declare_topics, recorded_topics, recorded_transforms
 from jem_controller.runner.scenario import Scenario
 from jem_controller.runner.step_messages import StepMessages
 from jem_msgs_py import cdr, topics
 from jem_msgs_py.bag import BagWriter
 from jem_msgs_py.convert import ConversionError
 from jem_msgs_py.status import Mode
+from jem_msgs_py.transforms import BagTransforms
 
 PROGRESS_EVERY = 500  # steps between progress calls (per-step loop)
 CHUNK_STEPS = 1000  # steps of one fused closed-loop call (its record: ~0.8 MB)
@@ -113,9 +118,14 @@ def run_offline(
             "and the compiled plant and controller"
         )
     table = recorded_topics(scenario.recorder)
+    transforms = recorded_transforms(scenario.recorder)
     writer = BagWriter(bag_dir, bag_dir.name, overwrite=True)
     declare_topics(writer, table)
+    if transforms is not None:  # as the recorder logs them: at the first stamp, first
+        for topic, data in transforms.start_messages(0):
+            writer.write(topic, data, 0)
     loop = _Loop(scenario, setup, config, plant, sensors, writer, set(table), progress)
+    loop.transforms = transforms
     try:
         if possible and fused is not False:
             loop.fused_steps()
@@ -151,6 +161,17 @@ class _Loop:
         self.mode: Mode | None = None
         self.tau = setup.initial_tau()
         self.result = OfflineResult(outcome="completed", steps=0)
+        self.transforms: BagTransforms | None = None  # /tf from the joint states
+
+    def tf_of(self, stamps_ns: np.ndarray, positions: np.ndarray) -> dict[int, bytes]:
+        """Row -> ``/tf`` of the states (stamps, output positions) the schedule picks."""
+        if self.transforms is None:
+            return {}
+        rows = self.transforms.due_rows(stamps_ns)
+        if rows.size == 0:
+            return {}
+        data = self.transforms.tf(stamps_ns[rows], positions[rows])
+        return dict(zip(rows.tolist(), data, strict=True))
 
     def record(self, topic: str, msg: Any, stamp_ns: int) -> None:
         if topic in self.recorded:
@@ -177,6 +198,10 @@ class _Loop:
                 t, meas.output_position, meas.output_velocity, meas.motor_position
             )
             write_many(step_messages.controller(stamp_ns, out), stamp_ns)
+            tf = self.transforms
+            if tf is not None and tf.schedule.due(stamp_ns):  # as the recorder: from the state
+                data = tf.tf(np.array([stamp_ns]), meas.output_position[None])[0]
+                self.writer.write(topics.TF, data, stamp_ns)
             if out.mode != self.mode:
                 self.mode = out.mode
                 self.record(topics.resolve(topics.MODE), String(data=mode_name(out.mode)), stamp_ns)
@@ -221,6 +246,7 @@ class _Loop:
         self.controller = Controller(self.model, self.config, self.plant.q)
         core = self.controller._core
         chunk = ChunkMessages(self.step_messages)
+        self.q_columns = chunk.columns["q"]
         buffers = [
             (np.empty((CHUNK_STEPS, jem_core.RECORD_SIZE)), np.empty(CHUNK_STEPS, dtype=np.int32))
             for _ in range(2)
@@ -298,12 +324,15 @@ class _Loop:
         previous = np.empty(n, dtype=modes.dtype)
         previous[0] = -1 if self.mode is None else int(self.mode)
         previous[1:] = modes[:-1]
-        extras: dict[int, list[tuple[str, bytes]]] = {}
+        extras: dict[int, list[tuple[str, bytes]]] = {
+            i: [(topics.TF, data)]
+            for i, data in self.tf_of(stamps, record[:, self.q_columns]).items()
+        }
         mode_topic = topics.resolve(topics.MODE)
         for i in np.flatnonzero(modes != previous):
             if mode_topic in self.recorded:
                 msg = String(data=mode_name(Mode(int(modes[i]))))
-                extras[int(i)] = [(mode_topic, cdr.serialize(msg))]
+                extras.setdefault(int(i), []).append((mode_topic, cdr.serialize(msg)))
         self.mode = Mode(int(modes[-1]))
         if diverged:
             stamp_ns = int(stamps[-1])

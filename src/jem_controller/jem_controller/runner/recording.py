@@ -13,8 +13,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from jem_controller.runner.plant_setup import section_values
+from jem_msgs_py import transforms
 from jem_msgs_py.recorder_node import SPECS as RECORDER_SPECS
-from jem_msgs_py.recorder_node import TopicSelector, contract_topics
+from jem_msgs_py.recorder_node import TopicSelector, bag_transforms, contract_topics
 from jem_msgs_py.topics import RECORDER_NODE
 
 
@@ -26,7 +27,19 @@ def recorded_topics(recorder_section: Mapping[str, Any]) -> dict[str, tuple[str,
     """
     values = section_values(RECORDER_SPECS, recorder_section, RECORDER_NODE)
     selector = TopicSelector(values["topics"], values["exclude_regex"])
-    return {name: spec for name, spec in contract_topics().items() if selector.wants(name)}
+    table = {name: spec for name, spec in contract_topics().items() if selector.wants(name)}
+    if values["transforms"]:  # written by the recorder itself, whatever it subscribes
+        table.update(transforms.bag_topics())
+    return table
+
+
+def recorded_transforms(recorder_section: Mapping[str, Any]) -> transforms.BagTransforms | None:
+    """The recorder's ``/tf`` source for the scenario (None: it writes no transforms).
+
+    Raises:
+        ParamError: an invalid recorder parameter (``urdf_path``).
+    """
+    return bag_transforms(section_values(RECORDER_SPECS, recorder_section, RECORDER_NODE))
 
 
 def declare_topics(writer: Any, table: Mapping[str, tuple[str, Any]]) -> None:

@@ -29,10 +29,25 @@ Log time (``time_source``):
   publisher's source timestamp (rosbag2's ``send_timestamp``).
 
 With ``"header"`` the publish time is written equal to the log time.
+
+File order = log-time order (``mcap doctor --strict-message-order``): the recorder
+takes each topic's samples in turn, so the log times above arrive out of order
+(joint_states k+1 before effort_command k). A reorder buffer (a heap by log time,
+then arrival) holds each message until the newest log time is ``reorder_window_ns``
+past it, and writes what is released in log-time order; ``close`` writes the rest.
+Why not log time = receive order, as rosbag2 does: then a lockstep bag's log times
+would be wall-clock and no longer the steps' sim time, which the bag tools, the
+figures and the offline runner's bags (log time = stamp) share. A message older than
+what was already written (later than the window) is logged at the last written
+time instead and counted in ``late``.
+
+``derive(topic, data)``: extra messages written at the same log time right after a
+message (the recorder's ``/tf`` from ``joint_states``), counted in ``derived``.
 """
 
 from __future__ import annotations
 
+import heapq
 import queue
 import struct
 import threading
@@ -110,6 +125,8 @@ class RecordingSink:
         time_source: str = "header",
         use_stamp: Callable[[str], bool] | None = None,
         stamp_pairs: Mapping[str, str] | None = None,
+        reorder_window_ns: int = 1_000_000_000,
+        derive: Callable[[str, bytes], list[tuple[str, bytes]]] | None = None,
     ) -> None:
         if time_source not in ("header", "receive"):
             raise ValueError(f"time_source {time_source!r} is not 'header' or 'receive'")
@@ -129,6 +146,14 @@ class RecordingSink:
         self._latest_by_parent: dict[str, int] = {}
         self._waiting: list[tuple[str, bytes, int, int | None]] = []  # unstamped, before any stamp
         self.error: str | None = None
+        self._window_ns = int(reorder_window_ns)
+        self._derive = derive
+        self._heap: list[tuple[int, int, str, bytes, int | None]] = []
+        self._seq = 0
+        self._newest = -(2**62)  # newest log time given to the buffer
+        self._released = -(2**62)  # log time of the last message written
+        self.late = 0  # messages logged at the last written time (arrived past the window)
+        self.derived = 0
         self.written = 0
         self.max_backlog = 0
         self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
@@ -182,26 +207,51 @@ class RecordingSink:
         try:
             for topic, waiting in self._pair_wait.items():  # partners that never came
                 for data, receive_ns in waiting:
-                    self.writer.write(topic, data, self._latest_stamp or receive_ns)
+                    self._emit(topic, data, self._latest_stamp or receive_ns)
                     self.written += 1
                 waiting.clear()
             for topic, data, receive_ns, _ in self._waiting:  # no stamp ever came
-                self.writer.write(topic, data, receive_ns)
+                self._emit(topic, data, receive_ns)
                 self.written += 1
             self._waiting.clear()
+            self._release(final=True)
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
 
+    def _emit(self, topic: str, data: bytes, log_ns: int, publish_ns: int | None = None) -> None:
+        """Into the reorder buffer (with what ``derive`` makes of it), then write what is due."""
+        heap = self._heap
+        self._seq += 1
+        heapq.heappush(heap, (log_ns, self._seq, topic, data, publish_ns))
+        if self._derive is not None:
+            for extra_topic, extra in self._derive(topic, data):
+                self._seq += 1
+                heapq.heappush(heap, (log_ns, self._seq, extra_topic, extra, None))
+                self.derived += 1
+        if log_ns > self._newest:
+            self._newest = log_ns
+        self._release()
+
+    def _release(self, final: bool = False) -> None:
+        heap, limit = self._heap, self._newest - self._window_ns
+        while heap and (final or heap[0][0] <= limit):
+            log_ns, _, topic, data, publish_ns = heapq.heappop(heap)
+            if log_ns < self._released:
+                self.late += 1
+                log_ns = self._released
+            self._released = log_ns
+            self.writer.write(topic, data, log_ns, publish_ns)
+
     def _write(self, topic: str, data: bytes, receive_ns: int, source_ns: int | None) -> None:
         if self.time_source == "receive":
-            self.writer.write(topic, data, receive_ns, source_ns)
+            self._emit(topic, data, receive_ns, source_ns)
             self.written += 1
             return
         stamp = cdr_stamp_ns(data) if self._stamped.get(topic, False) else None
         if stamp is not None:
             if self._latest_stamp is None and self._waiting:
                 for w_topic, w_data, _, _ in self._waiting:
-                    self.writer.write(w_topic, w_data, stamp)
+                    self._emit(w_topic, w_data, stamp)
                     self.written += 1
                 self._waiting.clear()
             if self._latest_stamp is None or stamp > self._latest_stamp:
@@ -209,29 +259,29 @@ class RecordingSink:
             parent = _parent(topic)
             if stamp > self._latest_by_parent.get(parent, -1):
                 self._latest_by_parent[parent] = stamp
-            self.writer.write(topic, data, stamp)
+            self._emit(topic, data, stamp)
             partner = self._pair_of_source.get(topic)
             if partner is not None:
                 waiting = self._pair_wait[partner]
                 if waiting:
-                    self.writer.write(partner, waiting.popleft()[0], stamp)
+                    self._emit(partner, waiting.popleft()[0], stamp)
                     self.written += 1
                 else:
                     self._spare_stamps[topic].append(stamp)
         elif topic in self._pair_source:
             spare = self._spare_stamps[self._pair_source[topic]]
             if spare:
-                self.writer.write(topic, data, spare.popleft())
+                self._emit(topic, data, spare.popleft())
             elif len(self._pair_wait[topic]) < PAIR_LIMIT:
                 self._pair_wait[topic].append((data, receive_ns))
                 return
             else:  # the partner stream stopped: do not hold messages forever
-                self.writer.write(topic, data, self._latest_stamp or receive_ns)
+                self._emit(topic, data, self._latest_stamp or receive_ns)
         elif self._latest_stamp is not None:
             # The newest stamp of the same node's stamped topics (same namespace), else
             # the newest of all: a controller's mode change follows its own outputs.
             stamp = self._latest_by_parent.get(_parent(topic), self._latest_stamp)
-            self.writer.write(topic, data, stamp)
+            self._emit(topic, data, stamp)
         else:
             self._waiting.append((topic, data, receive_ns, source_ns))
             return
