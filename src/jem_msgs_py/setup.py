@@ -8,7 +8,10 @@ PACKAGE = "jem_msgs_py"
 # they are installed into this package's share folder for ros2 run/launch.
 PARAMS = "../../params"
 DATA_FILES = [
-    (f"share/{PACKAGE}/params", [f"{PARAMS}/{f}" for f in ["recorder.yaml", "replay.yaml"]]),
+    (
+        f"share/{PACKAGE}/params",
+        [f"{PARAMS}/{f}" for f in ["recorder.yaml", "replay.yaml", "view.yaml"]],
+    ),
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
     (f"share/{PACKAGE}", ["package.xml"]),
 ]
@@ -17,7 +20,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["py.typed", "bag/share/*/msg/*"]},
     data_files=DATA_FILES,
     install_requires=["setuptools", "numpy", "PyYAML"],
     zip_safe=False,
@@ -32,6 +35,7 @@ setup(
             "jem_replay = jem_msgs_py.replay_node:main",
             "jem_bag = jem_msgs_py.bag_cli:main",
             "jem_plot = jem_msgs_py.plot_cli:main",
+            "jem_view = jem_msgs_py.view_node:main",
         ],
     },
 )

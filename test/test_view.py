@@ -1,0 +1,202 @@
+"""jem_view serves the arm to a Foxglove WebSocket client.
+
+The client here speaks the public Foxglove WebSocket protocol itself (foxglove-sdk's
+server names it ``foxglove.sdk.v1``, the successor of ``foxglove.websocket.v1`` with the
+same messages used here): the server's ``advertise``, a
+``subscribe`` of chosen channels, then binary message data (opcode 1, subscription id,
+log time, CDR payload), decoded with rosbags against the official definitions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import re
+import struct
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from helpers import PARAMS_DIR, ros_env, run_cli
+from rosbags.typesys import Stores, get_typestore
+
+from jem_msgs_py import topics
+from jem_msgs_py.convert import make_joint_state
+from jem_msgs_py.transforms import ArmTransforms, default_urdf_text
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+JOINT_STATES = topics.resolve(topics.JOINT_STATES)
+
+
+class Client:
+    """A minimal Foxglove WebSocket client (what the Foxglove app does first)."""
+
+    def __init__(self, url: str) -> None:
+        from websockets.sync.client import connect
+
+        self._stack = contextlib.ExitStack()
+        self.ws = self._stack.enter_context(
+            connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10)
+        )
+        assert self.ws.subprotocol in SUBPROTOCOLS
+        self.channels: dict[str, dict[str, Any]] = {}
+        self.by_sub: dict[int, str] = {}
+
+    def advertised(self, wanted: set[str], timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not wanted <= set(self.channels):
+            frame = self.ws.recv(timeout=max(0.01, deadline - time.monotonic()))
+            if isinstance(frame, str):
+                msg = json.loads(frame)
+                if msg.get("op") == "advertise":
+                    for ch in msg["channels"]:
+                        self.channels[ch["topic"]] = ch
+
+    def subscribe(self, names: list[str]) -> None:
+        subs = []
+        for i, name in enumerate(names, start=1):
+            self.by_sub[i] = name
+            subs.append({"id": i, "channelId": self.channels[name]["id"]})
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    def receive(self, counts: dict[str, int], timeout: float) -> dict[str, list[tuple[int, Any]]]:
+        """Messages (log time, decoded) per topic until each has ``counts[topic]``."""
+        got: dict[str, list[tuple[int, Any]]] = {name: [] for name in counts}
+        deadline = time.monotonic() + timeout
+        while any(len(got[n]) < c for n, c in counts.items()):
+            remaining = deadline - time.monotonic()
+            assert remaining > 0, {n: len(v) for n, v in got.items()}
+            try:
+                frame = self.ws.recv(timeout=remaining)
+            except TimeoutError:
+                continue
+            if isinstance(frame, str) or frame[0] != 0x01:
+                continue
+            sub, log_time = struct.unpack_from("<IQ", frame, 1)
+            name = self.by_sub[sub]
+            if name in got:
+                ch = self.channels[name]
+                assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
+                got[name].append(
+                    (log_time, TYPESTORE.deserialize_cdr(frame[13:], ch["schemaName"]))
+                )
+        return got
+
+    def close(self) -> None:
+        self._stack.close()
+
+
+def _chain(tf_msg: Any, static: Any, to: str = topics.TOOL_FRAME) -> np.ndarray:
+    """Position of frame ``to`` in jem_base from the transforms of a TFMessage (+ static)."""
+    parent = {}
+    for t in [*tf_msg.transforms, *static.transforms]:
+        r, p = t.transform.rotation, t.transform.translation
+        parent[t.child_frame_id] = (
+            t.header.frame_id,
+            np.array([p.x, p.y, p.z]),
+            (r.x, r.y, r.z, r.w),
+        )
+    pos, frame = np.zeros(3), to
+    while frame != topics.BASE_FRAME:
+        up, p, (x, y, z, w) = parent[frame]
+        rot = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        pos, frame = rot @ pos + p, up
+    return pos
+
+
+def test_live_view_serves_transforms_of_joint_states() -> None:
+    """Without ROS: a joint state given to LiveView reaches a client as /tf and itself."""
+    import foxglove
+    from rclpy.serialization import serialize_message
+
+    from jem_msgs_py.view_node import SERVED, LiveView
+
+    context = foxglove.Context()
+    server = foxglove.start_server(host="127.0.0.1", port=0, context=context)
+    names = {topics.resolve(t): (m, thr) for t, m, _, thr in SERVED}
+    now = [0.0]
+    view = LiveView(context, names, default_urdf_text(), 50.0, clock=lambda: now[0])
+    client = Client(f"ws://127.0.0.1:{server.port}")
+    try:
+        wanted = [topics.TF, topics.TF_STATIC, topics.ROBOT_DESCRIPTION, JOINT_STATES]
+        client.advertised(set(wanted))
+        client.subscribe(wanted)
+        time.sleep(0.3)  # the subscription reaches the server
+        q = np.linspace(-0.5, 0.6, 12)
+        data = serialize_message(make_joint_state(1_500_000_000, topics.JOINT_NAMES, q, q, q))
+        view.on_message(JOINT_STATES, data)
+        now[0] += 0.001  # within the throttle period: not forwarded
+        view.on_message(JOINT_STATES, data)
+        got = client.receive(
+            {topics.TF: 1, JOINT_STATES: 1, topics.TF_STATIC: 1, topics.ROBOT_DESCRIPTION: 1}, 10
+        )
+    finally:
+        client.close()
+        server.stop()
+    assert view.served[JOINT_STATES] == 1
+    ((log_time, tf_msg),) = got[topics.TF]
+    assert log_time == 1_500_000_000
+    assert [t.child_frame_id for t in tf_msg.transforms] == [f"link{i}" for i in range(1, 13)]
+    arm = ArmTransforms(default_urdf_text(), topics.JOINT_NAMES)
+    _, quat = arm.moving(q[None])
+    for i, tr in enumerate(tf_msg.transforms):
+        r = tr.transform.rotation
+        assert np.allclose([r.x, r.y, r.z, r.w], quat[0, i], atol=1e-15)
+    assert np.array_equal(got[JOINT_STATES][0][1].position, q)
+    assert "<robot" in got[topics.ROBOT_DESCRIPTION][0][1].data
+    assert got[topics.TF_STATIC][0][1].transforms[0].child_frame_id == topics.TOOL_FRAME
+
+
+@pytest.mark.ros
+def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_node) -> None:
+    """The node: a client subscribed before the run gets /tf and joint states of the run."""
+    view = run_node("jem_view", "--ros-args", "-p", "port:=0", "-p", "rate_hz:=200.0")
+    assert view.wait_for_output("serving ws://", timeout=30), view.stderr()
+    port = int(re.search(r"serving ws://127\.0\.0\.1:(\d+)", view.stderr()).group(1))
+    client = Client(f"ws://127.0.0.1:{port}")
+    try:
+        wanted = [topics.TF, JOINT_STATES, topics.TF_STATIC]
+        client.advertised(set(wanted))
+        client.subscribe(wanted)
+        time.sleep(0.3)
+        res = run_cli(
+            "jem_sim",
+            "run",
+            str(PARAMS_DIR / "scenarios" / "sim2.yaml"),
+            "--out",
+            str(tmp_path / "run"),
+            "--end-time",
+            "1.0",
+            "--quiet",
+            env=ros_env(ros_domain),
+            timeout=240,
+        )
+        assert res.returncode == 0, res.stderr
+        got = client.receive({topics.TF: 3, JOINT_STATES: 3, topics.TF_STATIC: 1}, 30)
+    finally:
+        client.close()
+    assert view.stop()[0] == 0
+    # Each /tf is the joint state of the same stamp, through the URDF to the tool.
+    states = {lt: m for lt, m in got[JOINT_STATES]}
+    static = got[topics.TF_STATIC][0][1]
+    arm = ArmTransforms(default_urdf_text(), topics.JOINT_NAMES)
+    matched = 0
+    for log_time, tf_msg in got[topics.TF]:
+        assert 0 <= log_time <= 1_000_000_000
+        if log_time in states:
+            q = np.asarray(states[log_time].position)
+            _, quat = arm.moving(q[None])
+            r = tf_msg.transforms[1].transform.rotation
+            assert np.allclose([r.x, r.y, r.z, r.w], quat[0, 1], atol=1e-15)
+            matched += 1
+        assert np.isfinite(_chain(tf_msg, static)).all()
+    assert matched >= 1
