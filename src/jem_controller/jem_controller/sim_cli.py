@@ -36,6 +36,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from jem_controller.runner.scenario import ScenarioError, check_end_time, load_scenario
 
@@ -71,18 +72,30 @@ def _parser() -> argparse.ArgumentParser:
 
 
 class Progress:
-    """``sim 12.3 / 40.0 s`` on stderr: rewritten in place on a terminal, every 10 % otherwise."""
+    """Progress of a run on stderr: a tqdm bar of sim seconds on a terminal; otherwise a
+    plain ``  sim 12.300 / 40.000 s`` line every 10 % (parseable in logs and by tests)."""
 
     def __init__(self, enabled: bool) -> None:
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
         self._last_decile = -1
+        self._bar: Any = None
 
     def __call__(self, sim_s: float, end_s: float) -> None:
         if not self.enabled:
             return
         if self.tty:
-            print(f"\r  sim {sim_s:8.3f} / {end_s:.3f} s", end="", file=sys.stderr, flush=True)
+            if self._bar is None:
+                from tqdm import tqdm
+
+                self._bar = tqdm(
+                    total=round(end_s, 3),
+                    unit="sim s",
+                    desc="  sim",
+                    file=sys.stderr,
+                    bar_format="{desc} {bar} {n:.3f}/{total:.3f} s [{elapsed}<{remaining}]",
+                )
+            self._bar.update(round(sim_s, 3) - self._bar.n)
             return
         decile = int(10 * sim_s / end_s) if end_s > 0 else 10
         if decile > self._last_decile:
@@ -90,8 +103,9 @@ class Progress:
             print(f"  sim {sim_s:.3f} / {end_s:.3f} s", file=sys.stderr, flush=True)
 
     def done(self) -> None:
-        if self.enabled and self.tty:
-            print(file=sys.stderr)
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 def _clear_previous(bag_dir: Path) -> None:
