@@ -392,7 +392,8 @@ class BridgeNode(Node):
             f"{self.get_name()}: hil link", level, message, values, HARDWARE_ID
         )
         self._diag_pub.publish(
-            diagnostics.diagnostic_array(self.get_clock().now().to_msg(), [status])
+            # The suite's clock: the target time of the newest state (as its stamps).
+            diagnostics.diagnostic_array(ns_to_stamp(max(self._last_time_ns, 0)), [status])
         )
 
     # -- run -------------------------------------------------------------------

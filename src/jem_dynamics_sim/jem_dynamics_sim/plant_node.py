@@ -76,6 +76,7 @@ from jem_msgs_py.convert import (
     ConversionError,
     effort_array,
     make_joint_state,
+    ns_to_stamp,
     stamp_to_ns,
 )
 from jem_msgs_py.params import (
@@ -257,9 +258,10 @@ class PlantNode(Node):
         status = diagnostics.diagnostic_status(
             f"{self.get_name()}: plant", level, message, values, HARDWARE_ID
         )
-        self._diag_pub.publish(
-            diagnostics.diagnostic_array(self.get_clock().now().to_msg(), [status])
-        )
+        # Stamped on the suite's clock, the newest state's stamp (sim time in lockstep), so
+        # /diagnostics sits on the bag's timeline with every other topic.
+        stamp = ns_to_stamp(max(self._last_stamp_ns, 0))
+        self._diag_pub.publish(diagnostics.diagnostic_array(stamp, [status]))
 
     def finish(self) -> None:
         """Last diagnostics, then wait (up to 5 s) until every reliable reader has
