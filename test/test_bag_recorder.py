@@ -32,6 +32,8 @@ from jem_msgs_py.bag.schemas import DELIMITER, type_hash
 pytestmark = pytest.mark.ros
 
 STEPS = 1500  # [1 ms steps] 1.5 s at 1 kHz
+# Written by the recorder itself from the joint states: /tf at 100 Hz of their stamps.
+DERIVED = {"/tf": STEPS // 10, "/tf_static": 1, "/robot_description": 1}
 RATE = 0.5  # replay speed factor of the replay test
 
 
@@ -67,8 +69,8 @@ def test_layout_and_independent_decode(recorded) -> None:
     with open(bag / "run1_0.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
-        got: dict[str, list] = {t: [] for t in PUBLISHED}
-        raw: dict[str, list[bytes]] = {t: [] for t in PUBLISHED}
+        got: dict[str, list] = {t: [] for t in [*PUBLISHED, *DERIVED]}
+        raw: dict[str, list[bytes]] = {t: [] for t in [*PUBLISHED, *DERIVED]}
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
             got[channel.topic].append(decoded)
@@ -92,7 +94,10 @@ def test_layout_and_independent_decode(recorded) -> None:
         diag.status[0].values[0].value
         == sent.by_topic["/diagnostics"][-1].status[0].values[0].value
     )
-    assert summary.statistics.message_count == sum(len(v) for v in sent.by_topic.values())
+    assert {t: len(got[t]) for t in DERIVED} == DERIVED
+    assert summary.statistics.message_count == sum(len(v) for v in sent.by_topic.values()) + sum(
+        DERIVED.values()
+    )
 
 
 def test_metadata_counts_and_qos(recorded) -> None:
@@ -104,7 +109,7 @@ def test_metadata_counts_and_qos(recorded) -> None:
     counts = {
         t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
     }
-    assert counts == {t: sent.count(t) for t in PUBLISHED}
+    assert counts == {**{t: sent.count(t) for t in PUBLISHED}, **DERIVED}
     assert info["message_count"] == sum(counts.values())
     # Sim time: log times are the stamps, 1 ms apart, starting at 0.
     assert info["starting_time"]["nanoseconds_since_epoch"] == 0
@@ -126,7 +131,7 @@ def test_channels_carry_qos_and_type_hash(recorded) -> None:
     with open(bag / "run1_0.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
-    assert len(summary.channels) == len(PUBLISHED)
+    assert len(summary.channels) == len(PUBLISHED) + len(DERIVED)
     for channel in summary.channels.values():
         schema = summary.schemas[channel.schema_id]
         offers = qos_list_from_yaml(channel.metadata["offered_qos_profiles"])
@@ -202,12 +207,14 @@ def test_replay_reproduces_the_stream(recorded, domain: int, tmp_path: Path) -> 
     expected: dict[str, list] = {t: [] for t in PUBLISHED}
     got: dict[str, list] = {t: [] for t in PUBLISHED}
     with BagReader(bag) as reader:
-        for topic, _, data, log_ns in reader.messages():
+        for topic, _, data, log_ns in reader.messages(list(PUBLISHED)):
             expected[topic].append((log_ns, data))
     # Publish times of the second recording: the replay's own source timestamps, so the
     # timing check sees when the replay published, not when the loaded recorder got to it.
     with open(again / "again_0.mcap", "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+        for _, channel, message in make_reader(f).iter_messages(
+            topics=list(PUBLISHED), log_time_order=False
+        ):
             got[channel.topic].append((message.publish_time, message.data))
     for topic in PUBLISHED:
         assert [d for _, d in got[topic]] == [d for _, d in expected[topic]], (
@@ -276,7 +283,7 @@ def test_replay_plant_stream_only_with_offset_and_clock(domain: int, tmp_path: P
         topics = reader.topics()
         states = [m for m in reader.decoded(["/jem/joint_states"])]
         clocks = [deserialize_message(m.data, Clock) for m in reader.messages(["/clock"])]
-    assert set(topics) == {"/jem/joint_states", "/jem/motor_states", "/clock"}
+    assert set(topics) == {"/jem/joint_states", "/jem/motor_states", "/clock", *DERIVED}
     # From the offset on: steps 100..399, each once, in order (header time source).
     assert [m.log_time_ns for m in states] == [k * 1_000_000 for k in range(100, 400)]
     assert topics["/jem/motor_states"].message_count == 300
