@@ -249,3 +249,18 @@ def test_recorder_sink_writes_out_of_order_stamps_in_order(tmp_path: Path, backe
     records = assert_log_time_order(writer.mcap_path)
     assert [t // 10**9 for _, t in records] == [1, 1, 2, 2, 3, 3, 6, 6, 9]
     assert records[-2][0] == "/b"  # the late one, logged at the last written time (6 s)
+
+
+def test_rate_schedule_many_is_one_by_one() -> None:
+    """The chunk path's vectorised schedule picks the stamps the per-step one picks."""
+    from jem_msgs_py.transforms import RateSchedule
+
+    rng = np.random.default_rng(7)
+    for rate in (100.0, 30.0, 1000.0, 0.0):
+        stamps = np.cumsum(rng.integers(1, 4_000_000, size=3000)).astype(np.int64)
+        one, many = RateSchedule(rate), RateSchedule(rate)
+        expected = np.array([one.due(int(s)) for s in stamps])
+        cuts = np.sort(rng.choice(np.arange(1, stamps.size), size=12, replace=False))
+        got = np.concatenate([many.due_many(part) for part in np.split(stamps, cuts)])
+        assert np.array_equal(got, expected), rate
+        assert expected.sum() > 1

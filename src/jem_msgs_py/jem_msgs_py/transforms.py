@@ -312,6 +312,27 @@ class RateSchedule:
         self._next_ns = (since // self.period_ns + 1) * self.period_ns
         return True
 
+    def due_many(self, stamps_ns: np.ndarray) -> np.ndarray:
+        """:meth:`due` of each of increasing ``stamps_ns`` in turn, as a bool array.
+
+        A stamp is due when its period index (since the first stamp) is above every
+        earlier one's, and at least the index the schedule waits for.
+        """
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        if self.period_ns == 0 or stamps.size == 0:
+            return np.full(stamps.shape, self.period_ns == 0)
+        if self._first_ns is None:
+            self._first_ns = int(stamps[0])
+        since = stamps - self._first_ns
+        slot = np.where(since >= 0, since // self.period_ns, -1)
+        waiting = self._next_ns // self.period_ns  # the first index not yet served
+        before = np.maximum.accumulate(np.concatenate(([waiting - 1], slot)))[:-1]
+        due = slot > before
+        if due.any():
+            last = int(since[np.flatnonzero(due)[-1]])
+            self._next_ns = (last // self.period_ns + 1) * self.period_ns
+        return due
+
 
 class BagTransforms:
     """What a bag gets besides the recorded topics: ``/robot_description`` and ``/tf_static``
@@ -334,7 +355,7 @@ class BagTransforms:
 
     def due_rows(self, stamps_ns: np.ndarray) -> np.ndarray:
         """Indices of the stamps (in order) that get a ``/tf``; advances the schedule."""
-        return np.flatnonzero([self.schedule.due(int(s)) for s in stamps_ns])
+        return np.flatnonzero(self.schedule.due_many(stamps_ns))
 
     def tf(self, stamps_ns: np.ndarray, positions: np.ndarray) -> list[bytes]:
         return self.arm.tf_messages(stamps_ns, positions)
