@@ -264,3 +264,30 @@ def test_rate_schedule_many_is_one_by_one() -> None:
         got = np.concatenate([many.due_many(part) for part in np.split(stamps, cuts)])
         assert np.array_equal(got, expected), rate
         assert expected.sum() > 1
+
+
+def test_jem_plot_draws_the_arm_from_the_bag(bag: Path, tmp_path: Path) -> None:
+    """``jem_plot --arm``: the arm's tool point at an instant is the reported pose there."""
+    from jem_msgs_py.arm_plot import arm_at
+
+    out = tmp_path / "arm.png"
+    res = run_cli("jem_plot", str(bag), "--arm", "0", "0.3", "0.6", "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    assert out.stat().st_size > 10_000 and "3 instants" in res.stdout
+    arms, paths = arm_at(bag, [0.3])
+    ((t, points),) = arms
+    assert t == pytest.approx(0.3) and points.shape == (14, 3)  # jem_base, link1..12, tool
+    with BagReader(bag) as reader:
+        pose = next(
+            m.pose.position for _, m, log in reader.decoded([EE_POSE]) if log == 300_000_000
+        )
+    assert np.abs(points[-1] - [pose.x, pose.y, pose.z]).max() < 1e-9
+    assert paths["ee"].shape == (int(END_TIME_S * 100) + 1, 3)
+    # one line and exit 2 for two bags; exit 1 for a bag without /tf
+    two = run_cli("jem_plot", str(bag), str(bag), "--arm", "0", "-o", str(out))
+    assert two.returncode == 2 and "--arm draws one bag" in two.stderr
+    from bag_fixtures import write_run_bag
+
+    old = write_run_bag(tmp_path, "old", steps=20)
+    res = run_cli("jem_plot", str(old), "--arm", "0", "-o", str(out))
+    assert res.returncode == 1 and "no /tf" in res.stderr and len(res.stderr.splitlines()) == 1
