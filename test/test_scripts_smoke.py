@@ -187,3 +187,19 @@ def test_param_tables_regenerates_a_copy(tmp_path: Path) -> None:
     assert check.returncode == 1 and "out of date" in check.stdout
     _run(STUDY / "param_tables.py", "--doc", str(doc))
     assert doc.read_text() == current
+
+
+def test_foxglove_layout_is_the_committed_one(tmp_path: Path) -> None:
+    """The layout script writes the file the README points to, with the panels it names."""
+    out = tmp_path / "layout.json"
+    _run(STUDY / "foxglove_layout.py", "-o", str(out))
+    committed = REPO_ROOT / "docs" / "foxglove" / "jem_layout.json"
+    assert out.read_text() == committed.read_text(), "run docs/scripts/foxglove_layout.py"
+    text = out.read_text()
+    layout = json.loads(text)
+    assert set(layout["userScripts"]) == {"deflection", "paths"}
+    for needle in ('"/robot_description"', "/jem/controller/status.data[2]", ".data[1]"):
+        assert needle in text, needle
+    assert "/jem/controller/mode.data" in text
+    kinds = sorted(re.findall(r'"panelType": "(\w+)"', text))
+    assert kinds == ["Plot", "Plot", "Plot", "StateTransitions", "ThreeDee"]

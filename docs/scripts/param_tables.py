@@ -26,6 +26,7 @@ SOURCES = {
     "jem_controller": ("jem_controller.controller_params", "SPECS"),
     "jem_recorder": ("jem_msgs_py.recorder_node", "SPECS"),
     "jem_replay": ("jem_msgs_py.replay_node", "SPECS"),
+    "jem_view": ("jem_msgs_py.view_node", "SPECS"),
     "jem_hil_bridge": ("jem_dynamics_sim.hil_config", "BRIDGE_SPECS"),
     "jem_hil_target": ("jem_dynamics_sim.hil_config", "TARGET_SPECS"),
 }
