@@ -14,7 +14,7 @@ jem_recorder:
     flush_period_s: 0.25       # [s] a SIGKILL loses at most this much
     chunk_size: 1048576        # [bytes]
     compression: zstd
-    reorder_window_s: 1.0      # [s of log time] held back, then written in log-time order
+    reorder_window_s: 0.5      # [s of log time] held back, then written in log-time order
     transforms: true           # /tf, /tf_static, /robot_description from joint_states
     tf_rate_hz: 100.0          # [Hz] of sim time; 0: every joint state
     urdf_path: ""              # empty: the shipped URDF

@@ -71,7 +71,7 @@ def test_sigkill_leaves_a_readable_bag_that_reindex_restores(tmp_path: Path) -> 
     with BagReader(bag) as reader:
         topics = reader.topics()
         decoded = {t: [] for t in PUBLISHED}
-        for topic, msg, _ in reader.decoded():
+        for topic, msg, _ in reader.decoded([t for t in PUBLISHED if t in topics]):
             decoded[topic].append(msg)
     meta = load_metadata_yaml((bag / "metadata.yaml").read_text())
     counts = {
@@ -79,13 +79,14 @@ def test_sigkill_leaves_a_readable_bag_that_reindex_restores(tmp_path: Path) -> 
     }
     assert counts == {name: t.message_count for name, t in topics.items()}
     # What was recovered is the start of what was published, message for message: all
-    # but what the recorder held in its last, open chunk (<= flush_period_s = 0.25 s of
-    # writing) and what it had not yet taken (its backlog on a loaded host).
+    # but what the recorder held in its reorder buffer (reorder_window_s = 0.5 s of log
+    # time) and its last, open chunk (<= flush_period_s = 0.25 s of writing) and what it
+    # had not yet taken (its backlog on a loaded host).
     assert decoded["/jem/joint_states"], "nothing recovered"
     for topic, msgs in decoded.items():
         assert msgs == sent.by_topic[topic][: len(msgs)], topic
     recovered = len(decoded["/jem/joint_states"])
-    assert KILL_STEP // 2 <= recovered <= KILL_STEP + 1, recovered
+    assert KILL_STEP - 750 - KILL_STEP // 4 <= recovered <= KILL_STEP + 1, recovered
     # The recovered file is a finished MCAP with a summary and the rosbag2 record.
     with open(bag / "killed_0.mcap", "rb") as f:
         reader = make_reader(f)

@@ -200,3 +200,30 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
             matched += 1
         assert np.isfinite(_chain(tf_msg, static)).all()
     assert matched >= 1
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("node", ["jem_view", "jem_recorder"])
+def test_a_bad_urdf_path_is_one_line_and_exit_2(node: str, tmp_path: Path, ros_domain: int) -> None:
+    missing = tmp_path / "missing.urdf"
+    args = ["--ros-args", "-p", f"urdf_path:={missing}"]
+    if node == "jem_recorder":
+        args += ["-p", f"output:={tmp_path / 'bag'}"]
+    res = run_cli(node, *args, env=ros_env(ros_domain), timeout=60)
+    assert res.returncode == 2, res.stderr
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "urdf_path" in lines[0] and str(missing) in lines[0], lines
+
+
+@pytest.mark.ros
+def test_a_taken_port_is_one_line_and_exit_2(ros_domain: int) -> None:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        port = sock.getsockname()[1]
+        res = run_cli("jem_view", "--ros-args", "-p", f"port:={port}", env=ros_env(ros_domain))
+    assert res.returncode == 2, res.stderr
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and f"127.0.0.1:{port}" in lines[0], lines

@@ -20,6 +20,12 @@ publisher offers reliable, transient local if every publisher offers it
 subscription is re-created when the publishers' offers change that answer.
 The channel records the publishers' offered profiles and type hash.
 
+Besides what it subscribes, the bag gets ``/robot_description``, ``/tf_static`` and
+``/tf`` (at ``tf_rate_hz`` of the joint states' stamps), computed from the
+``joint_states`` it records (:class:`jem_msgs_py.transforms.BagTransforms`, the offline
+runner's own); the sink writes everything in log-time order through its reorder buffer
+(``reorder_window_s``, :mod:`jem_msgs_py.bag.sink`).
+
 SIGINT/SIGTERM: the queue is drained, the file finished (summary, metadata
 record) and ``metadata.yaml`` written; exit 0. A SIGKILL leaves every chunk
 closed so far readable (``jem_bag reindex`` restores the rest).
@@ -119,7 +125,8 @@ SPECS: tuple[ParamSpec, ...] = (
         "flush_period_s",
         "double",
         0.25,
-        "close the open chunk at least this often [s]: the most a SIGKILL can lose",
+        "close the open chunk at least this often [s]: a SIGKILL loses this much of "
+        "writing, plus the reorder buffer (reorder_window_s)",
         range=(0.01, 10.0),
     ),
     ParamSpec(
@@ -133,9 +140,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "reorder_window_s",
         "double",
-        1.0,
+        0.5,
         "messages are held until the newest log time is this far past theirs, then written "
-        "in log-time order (the file stays in log-time order) [s of log time]",
+        "in log-time order (the file stays in log-time order) [s of log time]; covers the "
+        "spread of one polling pass (256 samples a topic: 0.256 s of a 1 kHz stream)",
         range=(0.0, 60.0),
     ),
     ParamSpec(

@@ -125,7 +125,7 @@ class RecordingSink:
         time_source: str = "header",
         use_stamp: Callable[[str], bool] | None = None,
         stamp_pairs: Mapping[str, str] | None = None,
-        reorder_window_ns: int = 1_000_000_000,
+        reorder_window_ns: int = 500_000_000,
         derive: Callable[[str, bytes], list[tuple[str, bytes]]] | None = None,
     ) -> None:
         if time_source not in ("header", "receive"):
