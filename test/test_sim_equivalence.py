@@ -103,3 +103,10 @@ def test_offline_and_lockstep_runs_are_bitwise_equal(tmp_path: Path, ros_domain:
             ]
     assert len(tf_payloads["offline"]) == int(END_TIME_S * 100) + 1
     assert tf_payloads["ros"] == tf_payloads["offline"]
+
+    # /diagnostics of every node is stamped on the suite's clock: sim time within the run.
+    with BagReader(runs["ros"]) as reader:
+        diag_stamps = [
+            stamp_to_ns(m.header.stamp) for _, m, _ in reader.decoded([topics.DIAGNOSTICS])
+        ]
+    assert diag_stamps and all(0 <= s <= END_TIME_S * 1e9 for s in diag_stamps), diag_stamps
