@@ -227,3 +227,40 @@ def test_a_taken_port_is_one_line_and_exit_2(ros_domain: int) -> None:
     assert res.returncode == 2, res.stderr
     lines = [line for line in res.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and f"127.0.0.1:{port}" in lines[0], lines
+
+
+@pytest.mark.ros
+def test_jem_view_serves_a_replay(tmp_path: Path, ros_domain: int, run_node) -> None:
+    """During jem_replay of a bag: /tf computed from the replayed joint states, at their
+    stamps (jem_replay itself skips the bag's tf2_msgs topics here)."""
+    bag = tmp_path / "bag"
+    res = run_cli(
+        "jem_sim",
+        "run",
+        str(PARAMS_DIR / "scenarios" / "sim2.yaml"),
+        "--out",
+        str(bag),
+        "--end-time",
+        "0.5",
+        "--offline",
+        "--quiet",
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr
+    view = run_node("jem_view", "--ros-args", "-p", "port:=0")
+    assert view.wait_for_output("serving ws://", timeout=30), view.stderr()
+    port = int(re.search(r"serving ws://127\.0\.0\.1:(\d+)", view.stderr()).group(1))
+    client = Client(f"ws://127.0.0.1:{port}")
+    try:
+        client.advertised({topics.TF, JOINT_STATES})
+        client.subscribe([topics.TF, JOINT_STATES])
+        time.sleep(0.3)
+        replay = run_node("jem_replay", str(bag))
+        got = client.receive({topics.TF: 3, JOINT_STATES: 3}, 30)
+        assert replay.wait(timeout=60) == 0, replay.stderr()
+    finally:
+        client.close()
+    assert "/tf: message type tf2_msgs/msg/TFMessage is not installed" in replay.stderr()
+    stamps = [lt for lt, _ in got[topics.TF]]
+    assert stamps == sorted(stamps) and all(0 <= s <= 500_000_000 for s in stamps)
+    assert set(stamps) & {lt for lt, _ in got[JOINT_STATES]}
