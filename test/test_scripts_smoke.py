@@ -195,3 +195,19 @@ def test_mcc_study_smoke() -> None:
     assert "scenario: sim4.yaml, 0.05 s" in out, out
     assert re.search(rf"over the run: median {NUMBER}", out), out
     assert re.search(r"^ +0 - +5 s +\d+\.\d{3} +\d+\.\d{3}$", out, re.M), out
+
+
+def test_foxglove_layout_is_the_committed_one(tmp_path: Path) -> None:
+    """The layout script writes the file the README points to, with the panels it names."""
+    out = tmp_path / "layout.json"
+    _run(STUDY / "foxglove_layout.py", "-o", str(out))
+    committed = REPO_ROOT / "docs" / "foxglove" / "jem_layout.json"
+    assert out.read_text() == committed.read_text(), "run docs/scripts/foxglove_layout.py"
+    text = out.read_text()
+    layout = json.loads(text)
+    assert set(layout["userScripts"]) == {"deflection", "paths"}
+    for needle in ('"/robot_description"', "/jem/controller/status.data[2]", ".data[1]"):
+        assert needle in text, needle
+    assert "/jem/controller/mode.data" in text
+    kinds = sorted(re.findall(r'"panelType": "(\w+)"', text))
+    assert kinds == ["Plot", "Plot", "Plot", "StateTransitions", "ThreeDee"]
