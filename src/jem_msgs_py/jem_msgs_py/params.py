@@ -26,15 +26,19 @@ callback (the nodes are not reconfigurable while running).
 from __future__ import annotations
 
 import argparse
+import difflib
 import math
 import os
 import re
+import signal
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from jem_msgs_py.cli_errors import UserError, one_line, read_text, report_internal_error
 
 TYPES = (
     "double",
@@ -54,7 +58,7 @@ EXIT_FAILURE = 1  # the run itself failed (e.g. a lockstep peer vanished)
 EXIT_USAGE = 2  # bad command line or parameters
 
 
-class ParamError(ValueError):
+class ParamError(UserError, ValueError):
     """A parameter or params file is wrong; the message is one line naming it."""
 
 
@@ -93,16 +97,16 @@ def _describe(value: Any) -> str:
     """Short text of an offending value for an error message."""
     if isinstance(value, bool):
         return f"bool {str(value).lower()}"
-    if isinstance(value, int):
-        return f"integer {value}"
-    if isinstance(value, float):
-        return f"double {value!r}"
+    if isinstance(value, (int, np.integer)):
+        return f"integer {int(value)}"
+    if isinstance(value, (float, np.floating)):
+        return f"double {float(value)!r}"  # repr of np.float64 would say 'np.float64(nan)'
     if isinstance(value, str):
         return f"string {value!r}"
     if value is None:
         return "no value"
     if isinstance(value, (list, tuple, np.ndarray)):
-        text = repr(list(value))
+        text = repr([v.item() if isinstance(v, np.generic) else v for v in value])
         return f"array {text if len(text) <= 60 else text[:57] + '...'}"
     return f"{type(value).__name__} {value!r}"
 
@@ -369,10 +373,11 @@ def check_params_file(
     if not os.path.isfile(path):
         raise ParamError(f"params file '{path}': no such file")
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise ParamError(f"params file '{path}': cannot read it ({exc.strerror})") from None
+        text = read_text(path, "params file")
+    except UserError as exc:
+        raise ParamError(str(exc)) from None
+    try:
+        doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
@@ -387,6 +392,7 @@ def check_params_file(
     matched = False
     for key, section in doc.items():
         if not _node_key_matches(key, fqn):
+            _check_near_miss(path, str(key), node_name)
             continue
         matched = True
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
@@ -411,6 +417,24 @@ def check_params_file(
         keys = ", ".join(str(k) for k in doc) or "none"
         raise ParamError(
             f"params file '{path}': no section for node '{node_name}' (top-level keys: {keys})"
+        )
+
+
+def _check_near_miss(path: str, key: str, node_name: str) -> None:
+    """A section one typo away from ``node_name`` (``jem_recordr``) would be ignored silently.
+
+    Sections of the suite's other nodes are fine (one file may serve several
+    nodes); a key that is none of them but close to this node's name is refused.
+    """
+    from jem_msgs_py import topics
+
+    last = key.rstrip("/").rsplit("/", 1)[-1]
+    if last in topics.NODE_NAMES or "*" in last:
+        return
+    if difflib.get_close_matches(last, [node_name], n=1, cutoff=0.8):
+        raise ParamError(
+            f"params file '{path}': section '{key}' is not a node of the suite "
+            f"(did you mean '{node_name}'?)"
         )
 
 
@@ -534,8 +558,7 @@ def _node_relative_copies(
 
     out = list(args)
     for n, path in enumerate(files):
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
+        doc = yaml.safe_load(read_text(path, "params file"))  # checked before: UTF-8, a map
         if node_name not in doc:
             continue
         fixed = {(f"/**/{k}" if k == node_name else k): v for k, v in doc.items()}
@@ -575,8 +598,10 @@ def node_main(
        given and there are none), ``argv`` the full argument list given to
        ``rclpy.init``. ``run`` creates its node with ``node_name``, calls
        :func:`declare_parameters` and spins; its return value is the exit code.
-    5. ``ParamError`` anywhere -> one line on stderr, exit 2. SIGINT/SIGTERM
-       (``KeyboardInterrupt``, ``ExternalShutdownException``) -> exit 0.
+    5. ``ParamError`` (any :class:`~jem_msgs_py.cli_errors.UserError`) anywhere
+       -> one line on stderr, exit 2. SIGINT/SIGTERM (``KeyboardInterrupt``,
+       ``ExternalShutdownException``) -> exit 0. Any other exception -> one line
+       and the trace in a log file (:mod:`jem_msgs_py.cli_errors`), exit 1.
        rclpy is shut down in every case.
     """
     args = list(sys.argv if argv is None else argv)
@@ -608,7 +633,7 @@ def node_main(
         for path in files:
             check_params_file(path, name, specs, namespace if ns is None else ns)
     except ParamError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
+        print(f"{prog}: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
 
     import tempfile
@@ -626,17 +651,23 @@ def node_main(
             return EXIT_USAGE
         try:
             return int(run(options, ros_args))
-        except ParamError as exc:
-            print(f"{prog}: {exc}", file=sys.stderr)
-            return EXIT_USAGE
+        except UserError as exc:
+            print(f"{prog}: {one_line(exc)}", file=sys.stderr)
+            return exc.exit_code
         except (KeyboardInterrupt, ExternalShutdownException):
             return EXIT_OK
-        except Exception:
+        except Exception as exc:
             # SIGINT/SIGTERM shut the context down while rclpy was inside a call on one of
             # its entities (e.g. taking a message): rclpy raises from that call. The user
-            # asked to stop; anything raised while the context is still up is a real error.
+            # asked to stop; anything raised while the context is still up is a real error:
+            # one line here, the trace in a log file.
             if not rclpy.ok():
                 return EXIT_OK
-            raise
+            return report_internal_error(prog, exc)
         finally:
+            # The run is over: a further SIGINT (a runner stopping the node, a second
+            # Ctrl-C) must not raise KeyboardInterrupt in the teardown and turn a clean
+            # stop into a traceback and a non-zero exit code.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
             rclpy.try_shutdown()
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # rclpy restored Python's handler

@@ -26,6 +26,15 @@ CONTROLLER_NODE = "jem_controller"
 RECORDER_NODE = "jem_recorder"
 REPLAY_NODE = "jem_replay"
 HIL_BRIDGE_NODE = "jem_hil_bridge"
+HIL_TARGET_NODE = "jem_hil_target"
+NODE_NAMES = (
+    PLANT_NODE,
+    CONTROLLER_NODE,
+    RECORDER_NODE,
+    REPLAY_NODE,
+    HIL_BRIDGE_NODE,
+    HIL_TARGET_NODE,
+)
 
 # Frame ids stamped on the messages.
 BASE_FRAME = "jem_base"  # inertial frame, fixed to the JEM mounting surface

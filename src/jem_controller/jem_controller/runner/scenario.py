@@ -9,6 +9,7 @@ file name without ``.yaml`` (``sim2.yaml`` -> ``sim2``).
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 from dataclasses import dataclass, field
@@ -17,12 +18,21 @@ from typing import Any
 
 import yaml
 
-from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
+from jem_msgs_py.cli_errors import UserError, read_text
+from jem_msgs_py.topics import (
+    CONTROLLER_NODE,
+    HIL_BRIDGE_NODE,
+    HIL_TARGET_NODE,
+    PLANT_NODE,
+    RECORDER_NODE,
+)
 
 REQUIRED_SECTIONS = (PLANT_NODE, CONTROLLER_NODE)
+# Every section a scenario may have; another name is a typo that would be ignored silently.
+KNOWN_SECTIONS = (*REQUIRED_SECTIONS, RECORDER_NODE, HIL_BRIDGE_NODE, HIL_TARGET_NODE)
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError, ValueError):
     """A scenario file that cannot run; the message is one line naming the problem."""
 
 
@@ -51,7 +61,11 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     if not p.is_file():
         raise ScenarioError(f"scenario file not found: {p}")
     try:
-        data = yaml.safe_load(p.read_text())
+        text = read_text(p, "scenario file")
+    except UserError as exc:
+        raise ScenarioError(str(exc)) from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
@@ -60,8 +74,19 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
         raise ScenarioError(f"scenario {p}: expected a mapping of node sections")
     sections: dict[str, dict[str, Any]] = {}
     for node, body in data.items():
+        if node not in KNOWN_SECTIONS:
+            close = difflib.get_close_matches(str(node), KNOWN_SECTIONS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ScenarioError(
+                f"scenario {p}: unknown section {node!r}{hint}; known: {', '.join(KNOWN_SECTIONS)}"
+            )
         if not isinstance(body, dict) or not isinstance(body.get("ros__parameters", {}), dict):
             raise ScenarioError(f"scenario {p}: section {node!r} needs a ros__parameters mapping")
+        extra = [k for k in body if k != "ros__parameters"]
+        if extra:
+            raise ScenarioError(
+                f"scenario {p}: section {node!r} has {extra[0]!r} beside 'ros__parameters'"
+            )
         sections[str(node)] = dict(body.get("ros__parameters") or {})
     for node in REQUIRED_SECTIONS:
         if node not in sections:
