@@ -6,7 +6,8 @@
 
 BAG is a bag folder (``<name>/`` with ``<name>_0.mcap``) or an ``.mcap`` file.
 Exit codes: 0 fine, 1 the bag is damaged or unreadable (one line on stderr;
-``info`` still prints what is readable), 2 bad command line.
+``info`` still prints what is readable; a missing or unreadable ``metadata.yaml``
+is damage too), 2 bad command line or a path that names no bag.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ from datetime import datetime, timezone
 
 from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag.errors import BagError
-from jem_msgs_py.bag.reader import BagReader, ScanResult, scan, verify
+from jem_msgs_py.bag.reader import BagReader, ScanResult, locate, metadata_problem, scan, verify
 from jem_msgs_py.bag.reindex import reindex
+from jem_msgs_py.cli_errors import cli_main, one_line, out
 
 PROG = "jem_bag"
 
@@ -94,8 +96,25 @@ def _info_from_scan(result: ScanResult) -> str:
     )
 
 
+def _metadata_note(bag: str) -> str | None:
+    """One line when the folder's ``metadata.yaml`` is missing or unreadable."""
+    try:
+        bag_dir, _ = locate(bag)
+    except BagError:
+        return None
+    problem = metadata_problem(bag_dir)
+    if problem is None:
+        return None
+    return f"{PROG}: {problem}; 'jem_bag reindex' rebuilds it from the MCAP"
+
+
 def cmd_info(bag: str, check: bool = True) -> int:
-    """Print the bag's summary; with ``check``, also read every chunk (CRC, decompression)."""
+    """Print the bag's summary; with ``check``, also read every chunk (CRC, decompression).
+
+    Output goes through :func:`out`, so ``| head`` closing the pipe still ends
+    with the bag's real exit code (1 for a damaged bag), never a false 0.
+    """
+    locate(bag)  # a path that names no bag: BagPathError, exit 2
     summary_text = None
     try:
         with BagReader(bag) as reader:
@@ -110,47 +129,55 @@ def cmd_info(bag: str, check: bool = True) -> int:
             )
     except BagError:
         pass  # no usable summary: the scan below reports what is readable
-    if summary_text is not None and not check:
-        print(summary_text)
+    note = _metadata_note(bag)
+    if summary_text is not None and (not check or verify(bag) is None):
+        out(summary_text)
+        if note is not None:
+            print(note, file=sys.stderr)
+            return 1
         return 0
-    try:
-        if summary_text is not None and verify(bag) is None:
-            print(summary_text)
-            return 0
-        result = scan(bag)
-    except BagError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
-    print(_info_from_scan(result))
-    print(f"Status:            DAMAGED, {result.chunks} complete chunks readable")
+    result = scan(bag)  # BagError: not an MCAP file at all
+    out(_info_from_scan(result))
+    out(f"Status:            DAMAGED, {result.chunks} complete chunks readable")
+    advice = (
+        "'jem_bag reindex' rebuilds summary and metadata.yaml"
+        if result.channels
+        else "nothing recoverable (no complete schema or channel record)"
+    )
     print(
         f"{PROG}: {result.path}: damaged bag ({result.error}); {result.message_count} messages "
-        "readable, 'jem_bag reindex' rebuilds summary and metadata.yaml",
+        f"readable, {advice}",
         file=sys.stderr,
     )
     return 1
 
 
 def cmd_reindex(bag: str, keep_damaged: bool) -> int:
-    try:
-        out = reindex(bag, keep_damaged=keep_damaged)
-    except BagError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
-    s = out.scan
-    if out.rewritten:
-        kept = f"; damaged file kept as {out.backup_path.name}" if out.backup_path else ""
-        print(
+    out_ = reindex(bag, keep_damaged=keep_damaged)
+    s = out_.scan
+    if out_.rewritten:
+        kept = f"; damaged file kept as {out_.backup_path.name}" if out_.backup_path else ""
+        out(
             f"recovered {s.message_count} messages on {len(s.channels)} topics from "
             f"{s.chunks} complete chunks ({s.error}){kept}"
         )
     else:
-        print(f"bag is complete ({s.message_count} messages); metadata.yaml rebuilt")
-    print(
-        f"wrote {out.mcap_path if out.rewritten else ''}{' and ' if out.rewritten else ''}"
-        f"{out.metadata_path}"
+        out(f"bag is complete ({s.message_count} messages); metadata.yaml rebuilt")
+    out(
+        f"wrote {out_.mcap_path if out_.rewritten else ''}{' and ' if out_.rewritten else ''}"
+        f"{out_.metadata_path}"
     )
     return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        if args.command == "info":
+            return cmd_info(args.bag, check=not args.no_check)
+        return cmd_reindex(args.bag, keep_damaged=not args.no_backup)
+    except BagError as exc:  # 2: no bag at that path; 1: a damaged or unreadable bag
+        print(f"{PROG}: {one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -158,7 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="exit codes: 0 fine, 1 damaged or unreadable bag, 2 bad command line",
+        epilog="exit codes: 0 fine, 1 damaged or unreadable bag, "
+        "2 bad command line or no bag there",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p_info = sub.add_parser("info", help="topics, types, counts, rates, duration")
@@ -178,20 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    try:
-        if args.command == "info":
-            return cmd_info(args.bag, check=not args.no_check)
-        return cmd_reindex(args.bag, keep_damaged=not args.no_backup)
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:  # `jem_bag info BAG | head`: the reader left, not an error
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    except Exception as exc:  # a bug must still not print a traceback at the user
-        print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    return cli_main(PROG, lambda: _run(args))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """``jem_plot BAG [BAG2] -o FIG.png``: the paper's panels (Figs 4/5) from one or two runs.
 
 Exit codes: 0 written, 1 a bag is unreadable or the figure cannot be written
-(one line on stderr), 2 bad command line.
+(one line on stderr), 2 bad command line: a path that names no bag, an output
+that is a folder, has no suffix or one matplotlib cannot write.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from jem_msgs_py.bag.errors import BagError
+from jem_msgs_py.cli_errors import check_output_file, cli_main, one_line, out
 
 PROG = "jem_plot"
 
@@ -28,24 +30,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _figure_suffixes() -> list[str]:
+    """File suffixes matplotlib's Agg canvas writes (``.png``, ``.pdf``, ``.svg``, ...)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return [f".{ext}" for ext in FigureCanvasAgg.get_supported_filetypes()]
+
+
+def _run(args: argparse.Namespace) -> int:
+    # The file written must be the file named: no silent '.png' appended, no folder.
+    output = check_output_file(args.output, "-o", _figure_suffixes())
+    try:
+        from jem_msgs_py.plot import plot_runs
+
+        runs = plot_runs(args.bags, output, args.labels, args.title)
+    except BagError as exc:
+        print(f"{PROG}: {one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
+    counts = ", ".join(f"{label}: {len(d['ee_z'].t)} samples" for label, d in runs.items())
+    out(f"wrote {output} ({counts})")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if len(args.bags) > 2:
         parser.error("at most two bags")
-    try:
-        from jem_msgs_py.plot import plot_runs
-
-        runs = plot_runs(args.bags, args.output, args.labels, args.title)
-    except BagError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
-    except Exception as exc:  # a bug must still not print a traceback at the user
-        print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    counts = ", ".join(f"{label}: {len(d['ee_z'].t)} samples" for label, d in runs.items())
-    print(f"wrote {args.output} ({counts})")
-    return 0
+    if args.labels is not None and len(args.labels) != len(args.bags):
+        parser.error(f"--labels: {len(args.labels)} labels for {len(args.bags)} bags")
+    return cli_main(PROG, lambda: _run(args))
 
 
 if __name__ == "__main__":

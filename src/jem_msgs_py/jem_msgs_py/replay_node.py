@@ -30,6 +30,7 @@ from jem_msgs_py.bag import schemas
 from jem_msgs_py.bag.errors import BagError
 from jem_msgs_py.bag.reader import BagReader, verify
 from jem_msgs_py.bag.select import TopicSelector
+from jem_msgs_py.cli_errors import one_line
 from jem_msgs_py.params import ParamError, ParamSpec, declare_parameters, node_main
 
 PROG = "jem_replay"
@@ -231,9 +232,9 @@ def run(options: argparse.Namespace | None, _argv: list[str]) -> int:
                 if not player.play_once(rclpy.ok) or not params["loop"]:
                     break
             player.wait_for_acks(ACK_TIMEOUT_S)
-    except BagError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
+    except BagError as exc:  # 2: no bag at that path; 1: damaged or unreadable
+        print(f"{PROG}: {one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
     finally:
         node.destroy_node()
     print(f"{PROG}: published {player.published} messages", file=sys.stderr)

@@ -221,7 +221,12 @@ def dump_metadata_yaml(info: Mapping[str, Any]) -> str:
 
 def load_metadata_yaml(text: str) -> dict[str, Any]:
     """The map under ``rosbag2_bagfile_information``; ``ValueError`` when malformed."""
-    data = yaml.safe_load(text)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:  # a damaged file: the callers handle ValueError
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ValueError(f"not valid YAML{where}") from None
     if not isinstance(data, dict) or not isinstance(data.get("rosbag2_bagfile_information"), dict):
         raise ValueError("no rosbag2_bagfile_information map")
     return data["rosbag2_bagfile_information"]

@@ -23,7 +23,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 
 from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag import schemas
-from jem_msgs_py.bag.errors import BagError
+from jem_msgs_py.bag.errors import BagError, BagPathError
 
 # What a damaged or foreign file can raise inside the mcap library.
 _READ_ERRORS = (McapError, OSError, EOFError, ValueError, KeyError, struct.error, zlib.error)
@@ -33,6 +33,42 @@ try:  # zstandard raises its own error on a corrupt frame
     _READ_ERRORS = (*_READ_ERRORS, zstandard.ZstdError)
 except ImportError:  # pragma: no cover - zstandard is a requirement
     pass
+
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def magic_problem(mcap_path: Path) -> str | None:
+    """Why ``mcap_path`` is not an MCAP file at all (None when it starts like one)."""
+    try:
+        with open(mcap_path, "rb") as f:
+            head = f.read(len(MAGIC))
+    except OSError as exc:
+        return f"cannot open: {exc.strerror}"
+    if not head:
+        return "empty file (0 bytes): not an MCAP file, nothing to recover"
+    if head != MAGIC[: len(head)] or len(head) < len(MAGIC):
+        return "not an MCAP file (bad magic), nothing to recover"
+    return None
+
+
+def metadata_problem(bag_dir: Path | None) -> str | None:
+    """Why the folder's ``metadata.yaml`` is unusable (None when fine or absent)."""
+    if bag_dir is None:
+        return None
+    meta = bag_dir / md.METADATA_FILE
+    if not meta.exists():
+        return f"{meta}: missing"
+    try:
+        info = md.load_metadata_yaml(meta.read_text(encoding="utf-8"))
+        rel = info["relative_file_paths"][0]
+    except UnicodeDecodeError:
+        return f"{meta}: not UTF-8 text"
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
+        return f"{meta}: unreadable ({_one_line(exc)})"
+    if not isinstance(rel, str) or not (bag_dir / rel).is_file():
+        return f"{meta}: names a file that is not there ({rel!r})"
+    return None
 
 
 def locate(path: str | Path) -> tuple[Path | None, Path]:
@@ -55,11 +91,22 @@ def locate(path: str | Path) -> tuple[Path | None, Path]:
         if len(found) == 1:
             return path, found[0]
         if not found:
-            raise BagError(f"{path}: no .mcap file in this folder")
-        raise BagError(f"{path}: several .mcap files; name the one to read")
+            raise BagPathError(f"{path}: no .mcap file in this folder")
+        raise BagPathError(f"{path}: several .mcap files; name the one to read")
     if path.is_file():
         return (path.parent if (path.parent / md.METADATA_FILE).exists() else None), path
-    raise BagError(f"{path}: no such bag (folder or .mcap file)")
+    raise BagPathError(f"{path}: no such bag (folder or .mcap file)")
+
+
+def _repair_advice(mcap_path: Path) -> str:
+    """Name ``jem_bag reindex`` only when a scan finds something it could recover."""
+    try:
+        found = scan(mcap_path)
+    except BagError:
+        return "nothing recoverable"
+    if not found.channels:
+        return "nothing recoverable (no complete schema or channel record)"
+    return f"'jem_bag reindex' recovers the readable part ({found.message_count} messages)"
 
 
 class RawMessage(NamedTuple):
@@ -101,6 +148,9 @@ class BagReader:
 
     def __init__(self, path: str | Path) -> None:
         self.bag_dir, self.mcap_path = locate(path)
+        problem = magic_problem(self.mcap_path)
+        if problem is not None:  # reindex cannot help a file that is not MCAP
+            raise BagError(f"{self.mcap_path}: {problem}")
         try:
             self._file = open(self.mcap_path, "rb")  # noqa: SIM115 (closed in close())
         except OSError as exc:
@@ -117,13 +167,13 @@ class BagReader:
             del exc
             raise BagError(
                 f"{self.mcap_path}: truncated or corrupt MCAP (no valid footer and summary); "
-                "'jem_bag reindex' recovers the readable part"
+                + _repair_advice(self.mcap_path)
             ) from None
         if summary is None or summary.statistics is None:
             self._file.close()
             raise BagError(
                 f"{self.mcap_path}: no summary (recording interrupted?); "
-                "'jem_bag reindex' rebuilds it"
+                + _repair_advice(self.mcap_path)
             )
         self._summary = summary
         self.statistics: Statistics = summary.statistics
@@ -279,8 +329,8 @@ def scan(
     except OSError as exc:
         raise BagError(f"{mcap_path}: cannot open: {exc.strerror}") from None
     with stream:
-        if stream.read(8) != b"\x89MCAP0\r\n":
-            raise BagError(f"{mcap_path}: not an MCAP file (bad magic)")
+        if stream.read(8) != MAGIC:
+            raise BagError(f"{mcap_path}: {magic_problem(mcap_path)}")
         stream.seek(0)
         reader = StreamReader(stream, emit_chunks=True, record_size_limit=1 << 31)
         pending_messages: list[Message] = []
@@ -355,8 +405,8 @@ def verify(path: str | Path) -> str | None:
     except OSError as exc:
         raise BagError(f"{mcap_path}: cannot open: {exc.strerror}") from None
     with stream:
-        if stream.read(8) != b"\x89MCAP0\r\n":
-            return "not an MCAP file (bad magic)"
+        if stream.read(8) != MAGIC:
+            return magic_problem(mcap_path) or "not an MCAP file (bad magic)"
         stream.seek(0)
         reader = StreamReader(stream, emit_chunks=True, record_size_limit=1 << 31)
         chunks = 0
