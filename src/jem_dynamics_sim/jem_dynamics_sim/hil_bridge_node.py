@@ -95,6 +95,7 @@ COUNTERS = (
     "late",
     "target_lost",
     "target_restarts",
+    "resyncs",
 )
 WINDOW = 4096  # published states remembered for matching efforts [states]
 POLL_S = 0.02  # receive-thread wake-up for the watchdog [s]
@@ -122,6 +123,7 @@ class BridgeNode(Node):
         self.counters = diagnostics.Counters(COUNTERS)
         self._last_log: dict[str, float] = {}
         self._seq = hp.SequenceCheck()
+        self._time_behind = 0  # consecutive states older than the newest taken
         self._session: int | None = None
         self._last_valid_rx_ns: int | None = None
         self._lost = False
@@ -261,10 +263,16 @@ class BridgeNode(Node):
                 self._published.clear()
                 self._last_time_ns = -1
                 self._last_answer = None
+            resyncs = self._seq.resyncs
             order = self._seq.check(state.seq)
             if order is not None:
                 self.counters.add(f"dropped_{order}")
                 return
+            if self._seq.resyncs != resyncs:
+                self.counters.add("resyncs")
+                self.get_logger().warning(
+                    f"state sequence resynchronised at {state.seq} after a run of rejected states"
+                )
             self.counters.add("states_lost", self._seq.lost - self.counters["states_lost"])
             self._last_valid_rx_ns = rx_ns
             if self._lost:
@@ -288,8 +296,18 @@ class BridgeNode(Node):
                     self.counters.add("commands_resent")
                 return
             if state.time_ns < self._last_time_ns:
-                self.counters.add("dropped_stale")
-                return
+                # A run of states older than the newest taken: that one (its time) was
+                # bad, or the target's clock restarted; follow the target, as for seq.
+                self._time_behind += 1
+                if self._time_behind < hp.SEQ_RESYNC_AFTER:
+                    self.counters.add("dropped_stale")
+                    return
+                self.counters.add("resyncs")
+                self.get_logger().warning(
+                    f"state time resynchronised at {state.time_ns} ns after a run of older states"
+                )
+                self._published.clear()
+            self._time_behind = 0
             self._last_state = state
             self._last_time_ns = state.time_ns
             self._published[state.time_ns] = (state.seq, rx_ns)

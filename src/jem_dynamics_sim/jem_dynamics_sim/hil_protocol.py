@@ -21,8 +21,8 @@ IEEE 754 binary64.
 the magic, the version, the CRC and the values (finite floats, time >= 0,
 sequence >= 1), and raise :class:`ProtocolError` -- never anything else --
 whose ``reason`` names the first check that failed (:data:`REASONS`).
-Sequence order (stale, duplicate) and the sender's address are the receiver's
-business: they need its state.
+Sequence order (stale, duplicate, ahead: :class:`SequenceCheck`) and the
+sender's address are the receiver's business: they need its state.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ FLAG_CMD_END = 1 << 0  # the bridge stops commanding after this one
 
 # Reasons a datagram is rejected; the receivers count each under ``dropped_<reason>``.
 DECODE_REASONS = ("size", "magic", "version", "crc", "value")
-RECEIVER_REASONS = ("stale", "duplicate", "sender", "session")
+RECEIVER_REASONS = ("stale", "duplicate", "ahead", "sender", "session")
 REASONS = DECODE_REASONS + RECEIVER_REASONS
 
 # magic, version, flags, session, seq, target time [ns], last applied command seq,
@@ -132,6 +132,8 @@ def _check_header_ints(seq: int, session: int, flags: int, time_ns: int) -> None
         raise ValueError(f"flags {flags} out of range 0..0xffff")
     if time_ns < 0:
         raise ValueError(f"time {time_ns} ns is negative")
+    if time_ns >= 2**63:  # an int64 on the wire
+        raise ValueError(f"time {time_ns} ns out of range 0..2^63-1")
 
 
 def _sat32(n: int) -> int:
@@ -257,31 +259,73 @@ def decode_command(data: bytes) -> CommandPacket:
     )
 
 
+# A newer packet may skip at most this many sequence numbers (lost on the link); one
+# further ahead is dropped as ``ahead``, so a forged or corrupted 2^64-1 cannot make
+# every genuine packet after it ``stale``.
+SEQ_WINDOW = 1000
+# After this many rejected packets in a row whose sequence numbers themselves climb
+# (each within SEQ_WINDOW of the one before), the receiver takes the newest as its new
+# reference: the sender restarted its numbering, or the number taken last was bad.
+SEQ_RESYNC_AFTER = 8
+
+
 class SequenceCheck:
     """Receiver-side order check of one sender's sequence numbers.
 
-    ``check(seq)`` returns ``None`` for a new, newer packet (and counts the
-    gap before it as lost), or ``"duplicate"`` / ``"stale"`` for a repeat of
-    the newest or an older one. Packets that arrive out of order are thereby
-    dropped: a controller wants the newest sample, not an old one late.
+    ``check(seq)`` returns ``None`` for a new, newer packet (and counts the gap
+    before it as lost), ``"duplicate"`` / ``"stale"`` for a repeat of the newest
+    or an older one, ``"ahead"`` for one more than ``window`` past the newest.
+    Packets that arrive out of order are thereby dropped: a controller wants the
+    newest sample, not an old one late.
+
+    No single packet can lock the link out: a run of ``resync_after`` rejected
+    packets in a row that climb steadily (each newer than the one before, by at
+    most ``window``: a genuine sender, as seen after a forged or corrupted
+    number was taken, or after the sender restarted its numbering) is adopted,
+    its last packet accepted (``resyncs`` + 1). Repeats of one number and
+    random numbers do not climb. A burst of that many packets delayed on the
+    link is followed too; the bridge still refuses their older sample times.
+    The first packet after :meth:`reset` (a new session) is taken as it is.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, window: int = SEQ_WINDOW, resync_after: int = SEQ_RESYNC_AFTER) -> None:
+        self.window = int(window)
+        self.resync_after = int(resync_after)
         self.last = 0
         self.lost = 0
+        self.resyncs = 0
+        self._run_last = 0  # newest sequence of the current run of rejections
+        self._run = 0  # length of that run (rejections that climbed)
 
     def reset(self) -> None:
         self.last = 0
+        self._run_last = 0
+        self._run = 0
 
     def check(self, seq: int) -> str | None:
+        if self.last == 0 or self.last < seq <= self.last + self.window:
+            if self.last:
+                self.lost += seq - self.last - 1
+            self.last = seq
+            self._run = 0
+            return None
         if seq == self.last:
-            return "duplicate"
-        if seq < self.last:
-            return "stale"
-        if self.last:
-            self.lost += seq - self.last - 1
-        self.last = seq
-        return None
+            verdict = "duplicate"
+        elif seq < self.last:
+            verdict = "stale"
+        else:
+            verdict = "ahead"
+        if self._run and self._run_last < seq <= self._run_last + self.window:
+            self._run += 1
+        else:
+            self._run = 1
+        self._run_last = seq
+        if self._run >= self.resync_after:
+            self.last = seq  # a steady sender: follow it (its gap is not counted as lost)
+            self._run = 0
+            self.resyncs += 1
+            return None
+        return verdict
 
 
 class DelayStats:
