@@ -255,7 +255,7 @@ def test_summary_of_a_completed_run_with_switches() -> None:
             "scenario", "law", "completed", "diverged_at", "reason", "path_length_m",
             "path_progress", "max_ee_pos_error_m", "max_ee_ori_error_rad",
             "max_deflection_rad", "switch_intervals", "steps", "sim_time_s",
-            "end_time_s", "wall_s", "realtime_factor",
+            "end_time_s", "wall_s", "realtime_factor", "shutdown",
         ]
     )  # fmt: skip
 

@@ -79,6 +79,28 @@ class GraphResult:
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     message: str = ""  # for "failed": which node, its code and the tail of its log
     wall_s: float = 0.0  # from the start of the plant to the end of the run [s]
+    # node -> one line: a node that failed when it was stopped (after the outcome was
+    # decided), with its exit code, the signal that stopped it and its last log line.
+    stop_failures: dict[str, str] = field(default_factory=dict)
+
+
+def exit_text(code: int) -> str:
+    """``code 1`` or ``killed by SIGKILL`` for a Popen return code."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"code {code}"
+
+
+def stop_failure(node: str, code: int | None, stopped_by: object, log: Path) -> str | None:
+    """The summary line of a node that did not end cleanly when stopped (None if it did)."""
+    if code in (0, None) or (node == CONTROLLER_NODE and code == EXIT_DIVERGED):
+        return None
+    how = f" after {stopped_by.name}" if isinstance(stopped_by, signal.Signals) else ""
+    last = tail(log, lines=1)
+    return f"{node} exited with {exit_text(code)}{how}" + (f": {last}" if last else "")
 
 
 def _param_arg(name: str, value: object) -> str:
@@ -260,7 +282,7 @@ def run_graph(
             else:
                 node, code = next(iter(exited.items()))
                 result.outcome = "failed"
-                result.message = f"{node} exited with code {code}"
+                result.message = f"{node} exited with {exit_text(code)}"
                 detail = tail(log_dir / f"{node}.log")
                 if detail:
                     result.message += ":\n" + detail
@@ -285,6 +307,9 @@ def run_graph(
                     time.sleep(drain_s)
                 proc.stop(stop_timeouts_s)
                 result.exit_codes[node] = proc.returncode
+                note = stop_failure(node, proc.returncode, proc.stopped_by, log_dir / f"{node}.log")
+                if note is not None and result.outcome in ("completed", "diverged"):
+                    result.stop_failures[node] = note
         finally:
             for log in logs.values():
                 log.close()  # type: ignore[attr-defined]

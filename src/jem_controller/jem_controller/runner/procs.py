@@ -65,6 +65,8 @@ class ManagedProcess:
         self._stdout = stdout
         self._stderr = stderr
         self.popen: subprocess.Popen[bytes] | None = None
+        # The last signal stop() sent (None: it had exited by itself).
+        self.stopped_by: signal.Signals | None = None
 
     def start(self) -> None:
         self.popen = subprocess.Popen(
@@ -114,10 +116,12 @@ class ManagedProcess:
         if self.popen.poll() is None:
             for sig, timeout in zip((signal.SIGINT, signal.SIGTERM), timeouts_s, strict=True):
                 self._signal_group(sig)
+                self.stopped_by = sig
                 if self.wait(timeout) is not None:
                     break
             else:
                 self._signal_group(signal.SIGKILL)
+                self.stopped_by = signal.SIGKILL
                 self.popen.wait()
         # Whatever is left in the group (the leader is gone): no orphans.
         self._signal_group(signal.SIGKILL)

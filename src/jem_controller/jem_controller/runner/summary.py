@@ -22,7 +22,10 @@ Fields (units in the names or below):
   null if the run ended in mcc), from ``status``;
 - ``steps``: states the controller answered (``status`` messages recorded);
 - ``sim_time_s``, ``end_time_s``: last recorded state and the planned end;
-- ``wall_s``, ``realtime_factor``: wall time of the run and ``sim_time_s / wall_s``.
+- ``wall_s``, ``realtime_factor``: wall time of the run and ``sim_time_s / wall_s``;
+- ``shutdown``: one line per node that failed when it was stopped after the run
+  ended (its exit code, the signal that stopped it, its last log line); empty
+  when every node stopped cleanly. It does not change ``completed``.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import json
 import math
 import os
 import struct
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,11 +121,13 @@ def summarize(
     wall_s: float,
     outcome: str = "completed",
     failure: str = "",
+    shutdown: Sequence[str] = (),
 ) -> dict[str, Any]:
     """The summary of a run from its :class:`Samples`.
 
     ``outcome`` and ``failure`` come from the runner (a failed node, Ctrl-C);
-    the bag alone decides completion otherwise.
+    the bag alone decides completion otherwise. ``shutdown``: one line per node
+    that failed when stopped after the run ended (kept as ``shutdown``).
     """
     out_pos, motor_pos = samples.out_pos, samples.motor_pos
     status_rows, reasons = samples.status_rows, samples.reasons
@@ -172,6 +177,7 @@ def summarize(
         "end_time_s": float(end_time_s),
         "wall_s": float(wall_s),
         "realtime_factor": sim_time / wall_s if wall_s > 0 else math.nan,
+        "shutdown": list(shutdown),
     }
 
 
@@ -316,4 +322,5 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  {s['steps']} steps, {s['sim_time_s']:.3f} s sim in {s['wall_s']:.2f} s wall "
         f"(x{num(s['realtime_factor'], '.2f')} real time)",
     ]
+    lines += [f"  at shutdown: {note}" for note in s.get("shutdown", [])]
     return "\n".join(lines)
