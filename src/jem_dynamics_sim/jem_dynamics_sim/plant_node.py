@@ -112,6 +112,10 @@ COUNTERS = (
     "safe_state_entries",
 )
 RESYNC_PERIODS = 50  # realtime: further behind than this, drop the backlog of deadlines
+# Realtime: efforts taken per cycle at most. Draining "until empty" never ended while a
+# flood of junk efforts outran a loaded machine, and no state went out meanwhile; the
+# rest waits for the next cycle (the subscription's depth bounds the backlog).
+MAX_EFFORTS_PER_CYCLE = 64
 
 
 @dataclass(frozen=True)
@@ -379,8 +383,9 @@ class PlantNode(Node):
         return False
 
     def _take_efforts(self) -> None:
-        """Every effort waiting on the subscription, oldest first, through ``_on_effort``."""
-        for msg, _ in take_pending(self._effort_sub):
+        """The efforts waiting on the subscription (at most :data:`MAX_EFFORTS_PER_CYCLE`),
+        oldest first, through ``_on_effort``."""
+        for msg, _ in take_pending(self._effort_sub, MAX_EFFORTS_PER_CYCLE):
             self._on_effort(msg)
 
     def _realtime_loop(self) -> None:

@@ -71,7 +71,7 @@ def _check_finite(values: np.ndarray, field: str, names: Sequence[str]) -> None:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         kind = "nan" if np.isnan(values[i]) else "inf"
-        raise ConversionError(kind, f"{field} of joint '{names[i]}' is {values[i]!r}")
+        raise ConversionError(kind, f"{field} of joint '{names[i]}' is {float(values[i])}")
 
 
 def _field(
