@@ -24,7 +24,10 @@ summary and logs in ``DIR`` are replaced.
 
 Exit codes: 0 completed, 3 the controller detected a divergence (the summary
 says when and why; Sim 1 and Sim 3 of the paper end so), 1 a node failed or the
-run did not reach its end, 2 bad command line or scenario, 130 interrupted.
+run did not reach its end, 2 bad command line or scenario, 130 interrupted. The
+outcome is decided when the run ends: a node that then fails as it is stopped
+is named, with its exit code and last log line, under ``shutdown`` in the
+summary (and on stderr), but does not change the exit code.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from jem_controller.runner.scenario import ScenarioError, check_end_time, load_scenario
+from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main
 
 EXIT_COMPLETED = 0
 EXIT_FAILED = 1
@@ -47,7 +51,7 @@ EXIT_INTERRUPTED = 130
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="jem_sim",
         description="Run a JEM-RMS/SFA scenario (plant + controller + recorder) and summarise it.",
         epilog="exit codes: 0 completed, 1 a node failed, 2 bad input, 3 divergence, "
@@ -106,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from jem_controller.controller_params import build_config, resolve_values
     from jem_controller.runner import summary as sm
     from jem_controller.runner.plant_setup import plant_setup
+    from jem_controller.runner.recording import recorded_topics
     from jem_msgs_py.bag import BagError
     from jem_msgs_py.params import ParamError
 
@@ -117,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         config = build_config(resolve_values(scenario.controller))
         setup = plant_setup(scenario.plant, end_override)
+        recorded_topics(scenario.recorder)  # the recorder's section, checked as the node will
         if args.plant == "hil":
             from jem_controller.runner.hil import check_hil_sections
 
@@ -124,12 +130,12 @@ def run(args: argparse.Namespace) -> int:
     except (ScenarioError, ParamError) as exc:
         print(f"jem_sim: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    bag_dir = Path(args.out)
-    if bag_dir.exists() and not bag_dir.is_dir():
-        print(f"jem_sim: --out {bag_dir} exists and is not a folder", file=sys.stderr)
-        return EXIT_USAGE
-    bag_dir.mkdir(parents=True, exist_ok=True)
-    _clear_previous(bag_dir)
+    bag_dir = check_output_dir(args.out, "--out")
+    try:
+        bag_dir.mkdir(parents=True, exist_ok=True)
+        _clear_previous(bag_dir)
+    except OSError as exc:
+        raise UserError(f"--out '{bag_dir}': cannot prepare the folder ({exc.strerror})") from None
 
     progress = Progress(not args.quiet)
     if not args.quiet:
@@ -142,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     failure = ""
+    shutdown: list[str] = []
     if args.offline:
         from jem_controller.runner.offline import run_offline
 
@@ -164,10 +171,9 @@ def run(args: argparse.Namespace) -> int:
             plant=args.plant,
         )
         outcome, wall_s, failure = graph.outcome, graph.wall_s, graph.message
-        bad = {n: c for n, c in graph.exit_codes.items() if c not in (0, EXIT_DIVERGED, None)}
-        if outcome in ("completed", "diverged") and bad:
-            node, code = next(iter(bad.items()))
-            outcome, failure = "failed", f"{node} exited with code {code} when stopped"
+        # The outcome was decided before the stop: a node failing as it is stopped does
+        # not undo a completed run; the summary names the node and why.
+        shutdown = list(graph.stop_failures.values())
     progress.done()
 
     try:
@@ -181,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
             wall_s=wall_s,
             outcome=outcome,
             failure=failure.splitlines()[0] if failure else "",
+            shutdown=shutdown,
         )
     except BagError as exc:  # a bag that cannot be read: say so in one line
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -191,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
     sm.write_summary(bag_dir / sm.SUMMARY_FILE, summary)
     if failure:
         print(f"jem_sim: {failure}", file=sys.stderr)
+    for note in shutdown:
+        print(f"jem_sim: at shutdown: {note}", file=sys.stderr)
     if not args.quiet:
         print(sm.format_summary(summary))
         print(f"  bag and summary: {bag_dir}")
@@ -211,10 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     # SIGTERM like Ctrl-C: the bag is closed and the summary written either way.
     signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        return run(args)
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    return cli_main("jem_sim", lambda: run(args))
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag.errors import BagError
 from jem_msgs_py.bag.reader import BagReader, ScanResult, locate, metadata_problem, scan, verify
 from jem_msgs_py.bag.reindex import reindex
-from jem_msgs_py.cli_errors import cli_main, one_line, out
+from jem_msgs_py.cli_errors import ArgumentParser, cli_main, one_line, out
 
 PROG = "jem_bag"
 
@@ -181,7 +181,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog=PROG,
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,

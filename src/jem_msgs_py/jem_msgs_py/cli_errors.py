@@ -9,10 +9,14 @@ No traceback ever reaches the terminal.
 
 Use it in a new command like this::
 
-    from jem_msgs_py.cli_errors import UserError, check_output_dir, cli_main, read_text
+    from jem_msgs_py.cli_errors import (
+        ArgumentParser, UserError, check_output_dir, cli_main, read_text,
+    )
+
+    parser = ArgumentParser(prog="jem_foo")             # usage errors: one line, exit 2
 
     def _run(argv) -> int:
-        args = parser.parse_args(argv)                  # argparse: exit 2 by itself
+        args = parser.parse_args(argv)
         text = read_text(args.config, "config file")    # UserError: missing, not UTF-8
         out = check_output_dir(args.out, "--out")       # UserError: not writable, '/', ...
         if args.count < 1:
@@ -31,6 +35,7 @@ into a false exit code 0.
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import os
 import sys
@@ -51,6 +56,13 @@ class UserError(Exception):
     """A failure the user caused; the message is one line naming the argument or file."""
 
     exit_code = EXIT_USAGE
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors are one line (not usage + error), exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: {one_line(message)} (see --help)\n")
 
 
 def one_line(text: object, limit: int = 300) -> str:

@@ -38,7 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from jem_msgs_py.cli_errors import UserError, one_line, read_text, report_internal_error
+from jem_msgs_py.cli_errors import (
+    ArgumentParser,
+    UserError,
+    one_line,
+    read_text,
+    report_internal_error,
+)
 
 TYPES = (
     "double",
@@ -607,7 +613,7 @@ def node_main(
     args = list(sys.argv if argv is None else argv)
     prog = os.path.basename(args[0]) if args else node_name
     user_args, blocks = _split_ros_args(args[1:])
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog=prog,
         description=description,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -12,13 +12,13 @@ import sys
 from collections.abc import Sequence
 
 from jem_msgs_py.bag.errors import BagError
-from jem_msgs_py.cli_errors import check_output_file, cli_main, one_line, out
+from jem_msgs_py.cli_errors import ArgumentParser, check_output_file, cli_main, one_line, out
 
 PROG = "jem_plot"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog=PROG,
         description="Plot deflection of joints 2/3, det A, switching measure, end-effector z, "
         "position/orientation error and momentum z of one run, or two runs overlaid.",
