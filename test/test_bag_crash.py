@@ -134,10 +134,13 @@ def test_corrupted_chunk_one_line_errors(finished_bag: Path) -> None:
 def test_garbage_and_missing_files(tmp_path: Path) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"this is not an mcap file at all" * 10)
-    for argv in (["info", str(junk)], ["reindex", str(junk)], ["info", str(tmp_path / "none")]):
+    for argv in (["info", str(junk)], ["reindex", str(junk)]):
         done = run_cli("jem_bag", *argv)
         assert done.returncode == 1, argv
         one_line_error(done)
+    done = run_cli("jem_bag", "info", str(tmp_path / "none"))
+    assert done.returncode == 2  # no bag at that path: the user's input
+    assert "no such bag" in one_line_error(done)
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
     done = run_cli("jem_bag", "reindex", str(empty))

@@ -63,7 +63,7 @@ def test_cli_unreadable_bag_is_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "nobag"
     bad.mkdir()
     done = run_cli("jem_plot", str(bad), "-o", str(tmp_path / "x.png"))
-    assert done.returncode == 1
+    assert done.returncode == 2  # a folder with no bag in it: the user named the wrong path
     assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
     assert "no .mcap file" in done.stderr
 

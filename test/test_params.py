@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -287,9 +288,15 @@ def test_bare_node_section_reaches_a_remapped_namespace(run_node, params_file) -
 
 
 @pytest.mark.ros
-def test_node_main_error_after_a_signal_shutdown_is_a_clean_stop(ros_domain: int) -> None:
+def test_node_main_error_after_a_signal_shutdown_is_a_clean_stop(
+    ros_domain: int,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     """rclpy raises from a call that a signal's shutdown interrupted: exit 0. The same
-    error while the context is still up is a real failure and propagates."""
+    error while the context is still up is a real failure: exit 1, one line, the trace
+    in a log file."""
     import rclpy
 
     def interrupted(_options, _argv) -> int:
@@ -300,5 +307,11 @@ def test_node_main_error_after_a_signal_shutdown_is_a_clean_stop(ros_domain: int
         raise RuntimeError("a real bug")
 
     assert node_main("jem_test", [], "test", interrupted, argv=["jem_test"]) == 0
-    with pytest.raises(RuntimeError, match="a real bug"):
-        node_main("jem_test", [], "test", broken, argv=["jem_test"])
+    monkeypatch.setenv("JEM_LOG_DIR", str(tmp_path))
+    capsys.readouterr()
+    assert node_main("jem_test", [], "test", broken, argv=["jem_test"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith("jem_test: internal error: RuntimeError: a real bug (trace in ")
+    (log,) = tmp_path.glob("jem_test-*.log")
+    assert "Traceback" in log.read_text() and "a real bug" in log.read_text()
