@@ -24,7 +24,6 @@ from helpers import PARAMS_DIR, ros_env, run_cli, script
 
 from jem_controller.runner.scenario import ScenarioError, load_scenario
 from jem_dynamics_sim import hil_protocol as hp
-from jem_msgs_py.cli_errors import UserError, check_output_dir, check_output_file, read_text
 from jem_msgs_py.params import ParamError, check_params_file
 
 SIM2 = PARAMS_DIR / "scenarios" / "sim2.yaml"
@@ -64,6 +63,8 @@ def test_jem_sim_out_paths_are_checked_before_the_run(tmp_path: Path) -> None:
 
 
 def test_output_checks_name_the_argument() -> None:
+    from jem_msgs_py.cli_errors import UserError, check_output_dir, check_output_file
+
     with pytest.raises(UserError, match="--out: empty path"):
         check_output_dir("", "--out")
     with pytest.raises(UserError, match=r"no suffix; use one of \.pdf \.png"):
@@ -103,6 +104,8 @@ def _latin1(path: Path, source: Path) -> Path:
 
 
 def test_config_files_that_are_not_utf8_give_one_line(tmp_path: Path) -> None:
+    from jem_msgs_py.cli_errors import UserError, read_text
+
     scenario = _latin1(tmp_path / "latin1.yaml", SIM2)
     done = run_cli("jem_sim", "run", str(scenario), "--offline", "--out", str(tmp_path / "o"))
     assert done.returncode == 2
@@ -293,6 +296,7 @@ def test_bridge_recovers_from_a_forged_sequence_number(run_node, ros_peer, param
     bridge, target, port = start_bridge_to_socket(run_node, params_file, state_timeout_ms=3000.0)
     states: list = ros_peer.subscribe(JointState, "/jem/joint_states", qos.STATE_QOS)
     diags: list = ros_peer.subscribe(DiagnosticArray, "/diagnostics", qos.DIAGNOSTICS_QOS)
+    ros_peer.publisher(JointState, "/jem/effort_command", qos.COMMAND_QOS)  # a controller
     seq = 0
     try:
 
