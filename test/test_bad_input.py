@@ -453,3 +453,34 @@ def test_realtime_plant_takes_a_bounded_number_of_efforts_per_cycle() -> None:
 
     plant_node.PlantNode._take_efforts(Fake())  # type: ignore[arg-type]
     assert len(calls) == plant_node.MAX_EFFORTS_PER_CYCLE
+
+
+# -- the shared machinery ----------------------------------------------------------------------
+
+
+def test_cli_main_turns_every_failure_into_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from jem_msgs_py.cli_errors import ArgumentParser, UserError, cli_main
+
+    def user() -> int:
+        raise UserError("--count: must be at least 1, got 0")
+
+    def bug() -> int:
+        return {}["missing"]
+
+    monkeypatch.setenv("JEM_LOG_DIR", str(tmp_path))
+    assert cli_main("jem_x", user) == 2
+    assert capsys.readouterr().err == "jem_x: --count: must be at least 1, got 0\n"
+    assert cli_main("jem_x", bug) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("jem_x: internal error: KeyError: 'missing' (trace in ")
+    assert len(err.splitlines()) == 1
+    (log,) = tmp_path.glob("jem_x-*.log")
+    assert "Traceback" in log.read_text()
+    parser = ArgumentParser(prog="jem_x")
+    parser.add_argument("--n", type=int)
+    with pytest.raises(SystemExit) as exc:
+        parser.parse_args(["--n", "x"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == ("jem_x: argument --n: invalid int value: 'x' (see --help)\n")
