@@ -101,10 +101,29 @@ def _node_doc(node: str) -> st.SearchStrategy[Any]:
     )
 
 
+def _tweak(base: Path, index: int, value: Any) -> bytes:
+    """``base`` with one parameter (the ``index``-th leaf) set to ``value``."""
+    doc = yaml.safe_load(base.read_text())
+    leaves: list[tuple[dict[str, Any], str]] = []
+
+    def walk(node: Any) -> None:
+        for key, child in node.items():
+            if isinstance(child, dict):
+                walk(child)
+            else:
+                leaves.append((node, key))
+
+    walk(doc)
+    parent, key = leaves[index % len(leaves)]
+    parent[key] = value
+    return yaml.safe_dump(doc, sort_keys=False).encode("utf-8")
+
+
 def _file_bytes(base: Path, node: str) -> st.SearchStrategy[bytes]:
     mutated = st.lists(_edit, min_size=1, max_size=4).map(lambda e: mutate(base.read_bytes(), e))
     random_doc = _node_doc(node).map(lambda d: yaml.safe_dump(d).encode("utf-8"))
-    return st.one_of(mutated, random_doc, st.binary(max_size=64))
+    tweaked = st.tuples(st.integers(0, 500), _doc).map(lambda t: _tweak(base, *t))
+    return st.one_of(mutated, tweaked, random_doc, st.binary(max_size=64))
 
 
 # -- scenario files (jem_sim) --------------------------------------------------------------------

@@ -41,7 +41,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from jem_controller.runner.scenario import ScenarioError, check_end_time, load_scenario
-from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main
+from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main, one_line
 
 EXIT_COMPLETED = 0
 EXIT_FAILED = 1
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
 
             check_hil_sections(scenario)
     except (ScenarioError, ParamError) as exc:
-        print(f"jem_sim: {exc}", file=sys.stderr)
+        print(f"jem_sim: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     bag_dir = check_output_dir(args.out, "--out")
     try:
