@@ -484,3 +484,28 @@ def test_cli_main_turns_every_failure_into_one_line(
         parser.parse_args(["--n", "x"])
     assert exc.value.code == 2
     assert capsys.readouterr().err == ("jem_x: argument --n: invalid int value: 'x' (see --help)\n")
+
+
+def test_a_signal_pending_at_teardown_does_not_fail_the_node() -> None:
+    """rclpy's SIGINT handler leaves Python's KeyboardInterrupt pending; raised in the
+    teardown, it killed a node stopped after a completed run (exit -2, a traceback)."""
+    import signal
+
+    from jem_msgs_py.params import _teardown
+
+    class Rclpy:
+        calls = 0
+
+        def try_shutdown(self) -> None:
+            self.calls += 1
+            if self.calls == 1:
+                raise KeyboardInterrupt  # what the pending signal does here
+
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        fake = Rclpy()
+        _teardown(fake)
+        assert fake.calls == 2
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old)

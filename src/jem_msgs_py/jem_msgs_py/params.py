@@ -671,9 +671,24 @@ def node_main(
                 return EXIT_OK
             return report_internal_error(prog, exc)
         finally:
-            # The run is over: a further SIGINT (a runner stopping the node, a second
-            # Ctrl-C) must not raise KeyboardInterrupt in the teardown and turn a clean
-            # stop into a traceback and a non-zero exit code.
+            _teardown(rclpy)
+
+
+def _teardown(rclpy: Any) -> None:
+    """Shut rclpy down with SIGINT ignored, whatever KeyboardInterrupt is still pending.
+
+    rclpy's SIGINT handler shuts the context down and then calls Python's, whose
+    KeyboardInterrupt is raised at the next bytecode the main thread runs: often
+    after ``run`` returned, in this teardown. Raised there it escaped as a traceback
+    and the process died of SIGINT (exit -2), so a node stopped by ``jem_sim`` after
+    a completed run looked failed. The run is over: every further SIGINT is moot.
+    """
+    for _ in range(100):  # each pass can only be interrupted by one more signal
+        try:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             rclpy.try_shutdown()
-            signal.signal(signal.SIGINT, signal.SIG_IGN)  # rclpy restored Python's handler
+            # try_shutdown restored the handler rclpy found at init (Python's).
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            return
+        except KeyboardInterrupt:
+            continue
