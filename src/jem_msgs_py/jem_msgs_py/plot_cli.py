@@ -2,7 +2,8 @@
 ``jem_plot BAG --arm T [T ...] -o FIG.png``: the arm drawn at those instants (from ``/tf``).
 
 Exit codes: 0 written, 1 a bag is unreadable or the figure cannot be written
-(one line on stderr), 2 bad command line.
+(one line on stderr), 2 bad command line: a path that names no bag, an output
+that is a folder, has no suffix or one matplotlib cannot write.
 """
 
 from __future__ import annotations
@@ -12,12 +13,13 @@ import sys
 from collections.abc import Sequence
 
 from jem_msgs_py.bag.errors import BagError
+from jem_msgs_py.cli_errors import ArgumentParser, check_output_file, cli_main, one_line, out
 
 PROG = "jem_plot"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog=PROG,
         description="Plot deflection of joints 2/3, det A, switching measure, end-effector z, "
         "position/orientation error and momentum z of one run, or two runs overlaid.",
@@ -37,39 +39,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _figure_suffixes() -> list[str]:
+    """File suffixes matplotlib's Agg canvas writes (``.png``, ``.pdf``, ``.svg``, ...)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return [f".{ext}" for ext in FigureCanvasAgg.get_supported_filetypes()]
+
+
+def _run(args: argparse.Namespace) -> int:
+    # The file written must be the file named: no silent '.png' appended, no folder.
+    output = check_output_file(args.output, "-o", _figure_suffixes())
+    try:
+        if args.arm is not None:
+            from jem_msgs_py.arm_plot import plot_arm
+
+            n = plot_arm(args.bags[0], args.arm, output, args.title)
+        else:
+            from jem_msgs_py.plot import plot_runs
+
+            runs = plot_runs(args.bags, output, args.labels, args.title)
+    except BagError as exc:
+        print(f"{PROG}: {one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
+    if args.arm is not None:
+        out(f"wrote {output} (the arm at {n} instants)")
+        return 0
+    counts = ", ".join(f"{label}: {len(d['ee_z'].t)} samples" for label, d in runs.items())
+    out(f"wrote {output} ({counts})")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     if len(args.bags) > 2:
         parser.error("at most two bags")
-    if args.arm is not None:
-        if len(args.bags) != 1:
-            parser.error("--arm draws one bag")
-        try:
-            from jem_msgs_py.arm_plot import plot_arm
-
-            n = plot_arm(args.bags[0], args.arm, args.output, args.title)
-        except BagError as exc:
-            print(f"{PROG}: {exc}", file=sys.stderr)
-            return 1
-        except Exception as exc:  # a bug must still not print a traceback at the user
-            print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 1
-        print(f"wrote {args.output} (the arm at {n} instants)")
-        return 0
-    try:
-        from jem_msgs_py.plot import plot_runs
-
-        runs = plot_runs(args.bags, args.output, args.labels, args.title)
-    except BagError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
-    except Exception as exc:  # a bug must still not print a traceback at the user
-        print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    counts = ", ".join(f"{label}: {len(d['ee_z'].t)} samples" for label, d in runs.items())
-    print(f"wrote {args.output} ({counts})")
-    return 0
+    if args.arm is not None and len(args.bags) != 1:
+        parser.error("--arm draws one bag")
+    if args.labels is not None and len(args.labels) != len(args.bags):
+        parser.error(f"--labels: {len(args.labels)} labels for {len(args.bags)} bags")
+    return cli_main(PROG, lambda: _run(args))
 
 
 if __name__ == "__main__":
