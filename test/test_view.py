@@ -13,7 +13,9 @@ import contextlib
 import json
 import re
 import struct
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +86,33 @@ class Client:
                     (log_time, TYPESTORE.deserialize_cdr(frame[13:], ch["schemaName"]))
                 )
         return got
+
+    def receive_in_background(
+        self, counts: dict[str, int], timeout: float
+    ) -> Callable[[], dict[str, list[tuple[int, Any]]]]:
+        """:meth:`receive` on a thread; the returned function joins it (and re-raises).
+
+        The client must read while the graph runs: the websocket client stops reading
+        its socket when its frame queue is full, and the server then drops the slow
+        client's messages."""
+        result: dict[str, Any] = {}
+
+        def work() -> None:
+            try:
+                result["got"] = self.receive(counts, timeout)
+            except BaseException as exc:  # handed to the test's thread
+                result["error"] = exc
+
+        thread = threading.Thread(target=work, daemon=True)
+        thread.start()
+
+        def join() -> dict[str, list[tuple[int, Any]]]:
+            thread.join(timeout + 5)
+            if "error" in result:
+                raise result["error"]
+            return result["got"]
+
+        return join
 
     def close(self) -> None:
         self._stack.close()
@@ -168,6 +197,9 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
         client.advertised(set(wanted))
         client.subscribe(wanted)
         time.sleep(0.3)
+        received = client.receive_in_background(
+            {topics.TF: 3, JOINT_STATES: 3, topics.TF_STATIC: 1}, 240
+        )
         res = run_cli(
             "jem_sim",
             "run",
@@ -181,7 +213,7 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
             timeout=240,
         )
         assert res.returncode == 0, res.stderr
-        got = client.receive({topics.TF: 3, JOINT_STATES: 3, topics.TF_STATIC: 1}, 30)
+        got = received()
     finally:
         client.close()
     assert view.stop()[0] == 0
