@@ -91,12 +91,14 @@ def fused_loop_possible(plant: Any, sensors: Any, config: ControllerConfig) -> b
 
 def run_offline(
     scenario: Scenario,
-    bag_dir: Path,
+    bag_dir: Path | None,
     *,
     setup: PlantSetup,
     config: ControllerConfig,
     progress: Callable[[float, float], None] | None = None,
     fused: bool | None = None,
+    controller_model: Any | None = None,
+    sink: Any | None = None,
 ) -> OfflineResult:
     """Run ``scenario`` in this process and write the bag to ``bag_dir``.
 
@@ -104,6 +106,13 @@ def run_offline(
     False forces the per-step loop, True requires the fused loop (ValueError if impossible).
     ``progress(t_s, end_s)`` is called every :data:`PROGRESS_EVERY` steps of the per-step
     loop, after every chunk of the fused one.
+
+    ``controller_model``: the controller's own pin.Model (model error: a controller that
+    believes other inertias than the plant has); default the scenario's (its ``urdf_path``,
+    else the plant's model). ``sink``: instead of a bag, an object with the writer's
+    ``add_topic``, ``write``, ``write_many``, ``write_batch`` and ``close`` that receives
+    only the topics a summary reads (:class:`jem_controller.runner.summary.SummarySink`);
+    ``bag_dir`` is then ignored.
     """
     plant, sensors = setup.build()
     possible = fused_loop_possible(plant, sensors, config)
@@ -113,9 +122,19 @@ def run_offline(
             "and the compiled plant and controller"
         )
     table = recorded_topics(scenario.recorder)
-    writer = BagWriter(bag_dir, bag_dir.name, overwrite=True)
+    if sink is not None:  # what the summary reads: the other messages are not even encoded
+        from jem_controller.runner.summary import SUMMARY_TOPICS
+
+        table = {t: spec for t, spec in table.items() if t in SUMMARY_TOPICS}
+        writer = sink
+    else:
+        if bag_dir is None:
+            raise ValueError("run_offline needs a bag_dir or a sink")
+        writer = BagWriter(bag_dir, bag_dir.name, overwrite=True)
     declare_topics(writer, table)
     loop = _Loop(scenario, setup, config, plant, sensors, writer, set(table), progress)
+    if controller_model is not None:
+        loop.model = controller_model
     try:
         if possible and fused is not False:
             loop.fused_steps()

@@ -317,3 +317,141 @@ def format_summary(s: dict[str, Any]) -> str:
         f"(x{num(s['realtime_factor'], '.2f')} real time)",
     ]
     return "\n".join(lines)
+
+
+# -- a summary without a bag ------------------------------------------------------------------
+
+
+def _fixed_layout_rows(payloads: list[bytes], head: int, tail_start: int) -> np.ndarray | None:
+    """The messages of one topic as a (n, L) uint8 array if they share one fixed layout.
+
+    Equal lengths and equal bytes in ``[head, tail_start)`` (what lies between the stamp
+    and the values: frame id, names, dimensions) mean every field sits where the first
+    message has it; otherwise None (the per-message readers decide).
+    """
+    size = len(payloads[0])
+    if any(len(p) != size for p in payloads):
+        return None
+    rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), size)
+    if tail_start > head and not np.all(rows[:, head:tail_start] == rows[0, head:tail_start]):
+        return None
+    return rows
+
+
+class SummarySink:
+    """A bag writer's interface that keeps only what a summary needs, as :class:`Samples`.
+
+    The offline runner writes the same CDR bytes into it that it would write into a bag
+    (``run_offline(..., sink=SummarySink())``), so ``summarize(sink.samples, ...)`` is the
+    summary of the bag that run would have written (test_sweep checks it), at a fraction
+    of the cost: no file, and only the summary topics are encoded. Batches of fixed-layout
+    messages are read with one array view instead of one parse per message.
+    """
+
+    def __init__(self) -> None:
+        self.samples = Samples()
+
+    def add_topic(self, topic: str, msg_type: str, profile: Any = None) -> None:
+        pass  # nothing to declare
+
+    def close(self) -> None:
+        pass
+
+    def write(self, topic: str, cdr_bytes: bytes, log_time_ns: int, *_: Any) -> None:
+        self._one(topic, cdr_bytes)
+
+    def write_many(self, items: Iterable[tuple[str, bytes]], log_time_ns: int) -> None:
+        for topic, data in items:
+            self._one(topic, data)
+
+    def write_batch(self, topics: Any, data: Any, log_times_ns: Any) -> None:
+        by_topic: dict[str, list[bytes]] = {}
+        for topic, payload in zip(topics, data, strict=True):
+            by_topic.setdefault(topic, []).append(payload)
+        for topic, payloads in by_topic.items():
+            if topic in (T_JOINT_STATES, T_MOTOR_STATES):
+                self._joint_states(topic, payloads)
+            elif topic == T_STATUS:
+                self._status(payloads)
+            else:
+                for p in payloads:
+                    self._one(topic, p)
+
+    def _one(self, topic: str, data: bytes) -> None:
+        out = self.samples
+        if topic == T_JOINT_STATES:
+            stamp, pos = joint_state_head(data)
+            out.out_pos[stamp] = pos
+        elif topic == T_MOTOR_STATES:
+            stamp, pos = joint_state_head(data)
+            out.motor_pos[stamp] = pos
+        elif topic == T_STATUS:
+            out.add_status(float64_array_data(data))
+        elif topic == T_DIAGNOSTICS:
+            from diagnostic_msgs.msg import DiagnosticArray
+            from rclpy.serialization import deserialize_message
+
+            out.add_diagnostics(deserialize_message(data, DiagnosticArray))
+
+    def _joint_states(self, topic: str, payloads: list[bytes]) -> None:
+        first = payloads[0]
+        pos_off = _joint_position_offset(first)
+        rows = None if pos_off is None else _fixed_layout_rows(payloads, 12, pos_off)
+        if rows is None:
+            for p in payloads:
+                self._one(topic, p)
+            return
+        sec = rows[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+        nsec = rows[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+        stamps = sec * 1_000_000_000 + nsec
+        pos = rows[:, pos_off : pos_off + 24].copy().view("<f8").astype(float)
+        target = self.samples.out_pos if topic == T_JOINT_STATES else self.samples.motor_pos
+        target.update(zip(stamps.tolist(), pos, strict=True))
+
+    def _status(self, payloads: list[bytes]) -> None:
+        first = payloads[0]
+        data_off = _array_data_offset(first)
+        rows = None if data_off is None else _fixed_layout_rows(payloads, 0, data_off)
+        if rows is None:
+            for p in payloads:
+                self._one(T_STATUS, p)
+            return
+        n = (rows.shape[1] - data_off) // 8
+        if n < st.SIZE:
+            return  # add_status drops short rows too
+        values = rows[:, data_off : data_off + 8 * st.SIZE].copy().view("<f8").astype(float)
+        self.samples.status_rows.extend(values)
+
+
+def _joint_position_offset(cdr: bytes) -> int | None:
+    """Offset (in the message bytes) of position[0] of a little-endian JointState, or None."""
+    if cdr[:2] != _CDR_LE:
+        return None
+    buf = memoryview(cdr)[4:]
+    off = _skip_string(buf, 8)
+    off = _align(off, 4)
+    (names,) = struct.unpack_from("<I", buf, off)
+    off += 4
+    for _ in range(names):
+        off = _skip_string(buf, off)
+    off = _align(off, 4)
+    (count,) = struct.unpack_from("<I", buf, off)
+    if count < 3:
+        return None
+    return 4 + _align(off + 4, 8)
+
+
+def _array_data_offset(cdr: bytes) -> int | None:
+    """Offset (in the message bytes) of data[0] of a little-endian Float64MultiArray, or None."""
+    if cdr[:2] != _CDR_LE:
+        return None
+    buf = memoryview(cdr)[4:]
+    (dims,) = struct.unpack_from("<I", buf, 0)
+    off = 4
+    for _ in range(dims):
+        off = _align(_skip_string(buf, off), 4) + 8
+    off = _align(off, 4) + 4
+    (count,) = struct.unpack_from("<I", buf, off)
+    if not count:
+        return None
+    return 4 + _align(off + 4, 8)
