@@ -12,7 +12,7 @@ CORE := src/jem_core
 CORE_SRC := $(CORE)/CMakeLists.txt $(CORE)/pyproject.toml $(wildcard $(CORE)/src/*.cpp $(CORE)/src/*.hpp)
 PYTEST_ARGS ?=
 
-.PHONY: install run test lint format bench results lock clean soak
+.PHONY: install run test lint format bench results lock clean soak robustness sweep-demo
 
 install: $(STAMP)
 
@@ -52,6 +52,19 @@ bench: install
 # docs/results.md and its table.
 results: install
 	$(BIN)/python docs/scripts/reproduce.py
+
+# The robustness study of docs/robustness.md: vsc, mcc and sim4_auto, 200 runs of 40 s each
+# under controller-model errors (params/sweeps/robust_*.yaml; about 10-30 min on 2 cores).
+# Resumable: an interrupted run continues where it stopped. Then its figures and tables.
+ROBUST := vsc mcc mcc_auto
+robustness: install
+	for s in $(ROBUST); do $(BIN)/jem_sweep run params/sweeps/robust_$$s.yaml --out bags/robustness/$$s || exit 1; done
+	$(BIN)/jem_sweep report $(foreach s,$(ROBUST),bags/robustness/$(s)) --out docs/figures/robustness --title "Robustness to controller-model errors"
+
+# A small real sweep (8 runs of 6 s): its table and figures in bags/sweep_demo.
+sweep-demo: install
+	$(BIN)/jem_sweep run params/sweeps/demo.yaml --out bags/sweep_demo
+	$(BIN)/jem_sweep report bags/sweep_demo
 
 # 10 minutes of plant, controller and recorder in realtime: memory growth per node,
 # lost messages, counters (bench/soak.py; not part of `make test`). SOAK_ARGS="--minutes 1".

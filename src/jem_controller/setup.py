@@ -14,6 +14,7 @@ DATA_FILES = [
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
     (f"share/{PACKAGE}", ["package.xml"]),
     (f"share/{PACKAGE}/params/scenarios", sorted(glob(f"{PARAMS}/scenarios/*.yaml"))),
+    (f"share/{PACKAGE}/params/sweeps", sorted(glob(f"{PARAMS}/sweeps/*.yaml"))),
     (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
 ]
 
@@ -23,7 +24,7 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={PACKAGE: ["py.typed"]},
     data_files=DATA_FILES,
-    install_requires=["setuptools", "numpy", "PyYAML"],
+    install_requires=["setuptools", "numpy", "PyYAML", "distributed", "pyarrow"],
     zip_safe=False,
     maintainer="JEM-RMS/SFA control suite maintainers",
     maintainer_email="maintainers@jem-rms-sfa.invalid",
@@ -34,6 +35,7 @@ setup(
         "console_scripts": [
             "jem_controller = jem_controller.controller_node:main",
             "jem_sim = jem_controller.sim_cli:main",
+            "jem_sweep = jem_controller.sweep.cli:main",
         ],
     },
 )

@@ -1,0 +1,277 @@
+"""The distributed engine of the sweeps: Dask distributed, local or on a cluster.
+
+:func:`run_samples` maps a task (default :func:`~jem_controller.sweep.sample.run_sample`)
+over sample descriptions on a Dask cluster and returns one row per sample, in order.
+:func:`sweep` does the same into a folder, resumably: each finished row is appended to
+``rows.jsonl`` as it arrives, a rerun skips the ids found there, and ``table.parquet``
+is written from all rows at the end.
+
+Failure model: a task that raises or a run that diverges is a row (the task records it);
+a worker process that dies (killed, segfault, out of memory) is restarted by its nanny and
+its task rescheduled, up to :data:`ALLOWED_FAILURES` times; a task that kills every worker
+it lands on becomes a row with ``outcome = "crashed"``. Nothing of this ends the sweep.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from jem_controller.sweep.sample import run_sample
+
+ROWS_FILE = "rows.jsonl"
+TABLE_FILE = "table.parquet"
+SAMPLES_FILE = "samples.json"
+# Workers a task may take down before it is given up (dask's distributed.scheduler.
+# allowed-failures): a worker killed once by a transient cause is retried.
+ALLOWED_FAILURES = 3
+
+Row = dict[str, Any]
+Task = Callable[[Mapping[str, Any]], Row]
+
+
+class EngineError(RuntimeError):
+    """The engine could not start or reach its cluster (one line)."""
+
+
+def default_workers() -> int:
+    """As many workers as cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _client(address: str | None, workers: int | None) -> Any:
+    """A dask Client: of a new local cluster (one single-threaded process per worker), or
+    attached to the scheduler at ``address``."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    dask.config.set(
+        {
+            "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+            # A run is a few seconds of C++ that holds the GIL between chunks: no false alarms.
+            "distributed.admin.tick.limit": "30s",
+        }
+    )
+    try:
+        if address:
+            return Client(address, timeout="20s")
+        n = workers or default_workers()
+        # One thread per worker (the runs are CPU-bound); BLAS single-threaded in the workers.
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # a free port: never collides with another cluster
+            silence_logs=logging.ERROR,
+            memory_limit=0,  # no automatic pause or kill: a run's memory is a few MB
+        )
+        return Client(cluster)
+    except (OSError, TimeoutError) as exc:
+        where = f"the scheduler at {address}" if address else "a local cluster"
+        raise EngineError(f"cannot reach {where}: {exc}") from None
+
+
+def _crashed_row(sample: Mapping[str, Any], exc: BaseException) -> Row:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    row: Row = {
+        "id": str(sample.get("id", "")),
+        "outcome": "crashed",
+        "completed": False,
+        "reason": f"{type(exc).__name__}: {text}",
+        "bag": "",
+    }
+    for name, value in (sample.get("values") or {}).items():
+        row[f"x.{name}"] = value
+    return row
+
+
+def run_samples(
+    samples: Sequence[Mapping[str, Any]],
+    *,
+    task: Task = run_sample,
+    address: str | None = None,
+    workers: int | None = None,
+    on_row: Callable[[Row], None] | None = None,
+) -> list[Row]:
+    """``task(sample)`` for every sample on the engine; the rows in the order of ``samples``.
+
+    ``address``: a running Dask scheduler (``tcp://host:8786``); default a local cluster of
+    ``workers`` processes (default :func:`default_workers`), closed at the end.
+    ``on_row(row)`` is called in this process as each row arrives (progress, checkpoints).
+    ``task`` must be importable by the workers (a module-level function) and should record
+    its own failures in its row, as ``run_sample`` does; one that raises, or kills every
+    worker it runs on, gives a row with ``outcome = "crashed"``.
+
+    Raises:
+        EngineError: the cluster cannot be started or reached.
+        ValueError: two samples share an id.
+    """
+    from distributed import as_completed
+
+    ids = [str(s.get("id", "")) for s in samples]
+    if len(set(ids)) != len(ids):
+        dup = next(i for i in ids if ids.count(i) > 1)
+        raise ValueError(f"samples: id {dup!r} appears more than once")
+    if not samples:
+        return []
+    client = _client(address, workers)
+    rows: dict[int, Row] = {}
+    try:
+        stamp = time.time_ns()  # keys unique per call: a cluster may hold an earlier run's
+        futures = {
+            client.submit(task, dict(s), key=f"jem-sample-{stamp}-{i}", pure=False): i
+            for i, s in enumerate(samples)
+        }
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # KilledWorker, or a task that raised
+                row = _crashed_row(samples[i], exc)
+            rows[i] = row
+            if on_row is not None:
+                on_row(row)
+            future.release()
+    finally:
+        cluster = getattr(client, "cluster", None)
+        client.close()
+        if cluster is not None and not address:
+            cluster.close()
+    return [rows[i] for i in range(len(samples))]
+
+
+# -- a sweep into a folder --------------------------------------------------------------------
+
+
+def read_rows(out_dir: str | os.PathLike[str]) -> dict[str, Row]:
+    """The finished rows of ``out_dir/rows.jsonl`` by id (a torn last line is ignored)."""
+    path = Path(out_dir) / ROWS_FILE
+    rows: dict[str, Row] = {}
+    if not path.is_file():
+        return rows
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut by a kill: that sample runs again
+        if isinstance(row, dict) and "id" in row:
+            rows[str(row["id"])] = row
+    return rows
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
+
+
+class Progress:
+    """One line per finished sample on stderr: count, outcome, rate and time left."""
+
+    def __init__(self, total: int, done: int, enabled: bool = True) -> None:
+        self.total, self.done, self.enabled = total, done, enabled
+        self.new = 0
+        self.t0 = time.monotonic()
+
+    def __call__(self, row: Row) -> None:
+        self.done += 1
+        self.new += 1
+        if not self.enabled:
+            return
+        elapsed = time.monotonic() - self.t0
+        rate = self.new / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        eta = f"{left / 60:.1f} min left" if math.isfinite(left) else "time left unknown"
+        wall = row.get("wall_s")
+        wall_text = f" {wall:.1f} s" if isinstance(wall, float) else ""
+        print(
+            f"jem_sweep: [{self.done}/{self.total}] {row['id']} {row.get('outcome')}{wall_text}"
+            f" | {rate * 60:.1f} samples/min, {eta}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def sweep(
+    samples: Sequence[Mapping[str, Any]],
+    out_dir: str | os.PathLike[str],
+    *,
+    task: Task = run_sample,
+    address: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> list[Row]:
+    """:func:`run_samples` into ``out_dir``, skipping the samples already in its rows.
+
+    Writes ``samples.json`` (the descriptions), appends ``rows.jsonl`` as rows arrive, and
+    writes ``table.parquet`` with one row per sample, in the order of ``samples``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / SAMPLES_FILE).write_text(json.dumps([dict(s) for s in samples], indent=1) + "\n")
+    done = read_rows(out)
+    wanted = {str(s["id"]) for s in samples}
+    done = {k: v for k, v in done.items() if k in wanted}
+    todo = [s for s in samples if str(s["id"]) not in done]
+    bar = Progress(len(samples), len(done), progress)
+    if progress:
+        print(
+            f"jem_sweep: {len(samples)} samples, {len(done)} already done, {len(todo)} to run",
+            file=sys.stderr,
+            flush=True,
+        )
+    rows_path = out / ROWS_FILE
+    torn = rows_path.is_file() and not rows_path.read_bytes().endswith(b"\n")
+    with rows_path.open("a") as rows_file:
+        if torn and rows_path.stat().st_size:
+            rows_file.write("\n")  # end a line cut by a kill: the next row starts clean
+
+        def record(row: Row) -> None:
+            rows_file.write(json.dumps(_json_safe(row)) + "\n")
+            rows_file.flush()  # a killed sweep keeps every finished row
+            done[str(row["id"])] = row
+            bar(row)
+
+        run_samples(todo, task=task, address=address, workers=workers, on_row=record)
+    rows = [done[str(s["id"])] for s in samples]
+    write_table(rows, out / TABLE_FILE)
+    return rows
+
+
+def write_table(rows: Iterable[Row], path: str | os.PathLike[str]) -> Path:
+    """Rows as one Parquet table (columns: the union of the rows' keys, missing = null)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = [_json_safe(r) for r in rows]
+    names: list[str] = []
+    for r in rows:
+        names.extend(k for k in r if k not in names)
+    columns = {n: [r.get(n) for r in rows] for n in names}
+    table = pa.table({n: pa.array(v) for n, v in columns.items()})
+    p = Path(path)
+    pq.write_table(table, p)
+    return p
+
+
+def read_table(path: str | os.PathLike[str]) -> list[Row]:
+    """The rows of a table written by :func:`write_table`."""
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
