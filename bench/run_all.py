@@ -30,6 +30,7 @@ BENCHES = (
     "bench_controller",
     "bench_bag",
     "bench_plant_node",
+    "bench_sweep",
 )
 # The figures (docs/performance.md), lifted to the top level: key -> (bench, key).
 FIGURES = {
@@ -46,6 +47,9 @@ FIGURES = {
     "bag_loss": ("bench_graph", "bag_loss"),
     "recorder_msgs_per_s": ("bench_graph", "recorder_msgs_per_s"),
     "rss_growth_mb": ("bench_graph", "rss_growth_mb"),
+    "sweep_scaling_2_vs_1": ("bench_sweep", "scaling_2_vs_1"),
+    "sweep_runs_per_10_min": ("bench_sweep", "runs_per_10_min"),
+    "sweep_engine_overhead": ("bench_sweep", "engine_overhead"),
 }
 TARGETS = {
     "controller_step_us": 30.0,
@@ -57,6 +61,9 @@ TARGETS = {
     "late_effort_fraction": 0.001,
     "bag_loss": 0,
     "rss_growth_mb": 5.0,
+    "sweep_scaling_2_vs_1": 1.8,
+    "sweep_runs_per_10_min": 200,
+    "sweep_engine_overhead": 0.05,
 }
 
 

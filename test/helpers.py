@@ -33,6 +33,7 @@ CONSOLE_SCRIPTS = (
     "jem_sim",
     "jem_hil_bridge",
     "jem_hil_target",
+    "jem_sweep",
 )
 
 

@@ -54,6 +54,37 @@ def test_offline_bench_smoke(name: str, figure: str) -> None:
     assert re.search(figure, out, re.M), out
 
 
+def test_bench_sweep_smoke() -> None:
+    """bench_sweep: two local Dask clusters (1 and 2 workers) over a few 0.2 s runs."""
+    out = _run(BENCH / "bench_sweep.py", "--smoke", timeout=300.0).stdout
+    for name in ("scaling_2_vs_1", "runs_per_10_min", "engine_overhead"):
+        assert re.search(rf"^{name} +{NUMBER}$", out, re.M), out
+    assert re.search(r"^outcomes +completed$", out, re.M), out
+
+
+def test_sweep_demo_spec_runs_and_reports(tmp_path: Path) -> None:
+    """make sweep-demo's spec, cut to 0.2 s runs: the table and the figures."""
+    import yaml
+
+    spec = yaml.safe_load((REPO_ROOT / "params" / "sweeps" / "demo.yaml").read_text())
+    spec["end_time"] = 0.2
+    spec["scenario"] = str(REPO_ROOT / "params" / "sweeps" / spec["scenario"])
+    path = tmp_path / "demo.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    exe = Path(sys.executable).parent / "jem_sweep"
+    out = tmp_path / "demo"
+    stdout = []
+    for args in (["run", str(path), "--out", str(out), "--quiet"], ["report", str(out)]):
+        proc = subprocess.run(
+            [str(exe), *args], capture_output=True, text=True, timeout=300, check=False
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        stdout.append(proc.stdout)
+    assert "demo: 8 samples (8 completed)" in stdout[0], stdout[0]
+    assert (out / "table.parquet").is_file()
+    assert (out / "report" / "success_rate.png").stat().st_size > 1000
+
+
 @pytest.mark.ros
 def test_run_all_smoke_writes_every_figure(tmp_path: Path, ros_domain: int) -> None:
     """``make bench`` end to end: every bench loads and runs, every figure is filled."""
