@@ -8,6 +8,8 @@ report folder:
   quantity, in equal-width bins;
 - ``distributions.png``: max deflection (j1-j3) and max end-effector position error of
   the completed runs, per group (log scale);
+- ``error_vs_size.png``: max end-effector position error and max deflection of every
+  completed run against each varied quantity, per group: how the tracking degrades;
 - ``parameter_space.png``: the samples in the plane of each pair of varied quantities,
   coloured by outcome, one row per group: where each law fails;
 - ``report.md``: outcome counts, percentiles and the success rate per bin.
@@ -206,6 +208,28 @@ def write_report(
     fig.tight_layout()
     fig.savefig(folder / "distributions.png", dpi=110)
     plt.close(fig)
+
+    # Performance against each varied quantity (completed runs).
+    if columns:
+        fig, axes = plt.subplots(
+            2, len(columns), figsize=(4.2 * len(columns), 6.4), squeeze=False, sharey="row"
+        )
+        for j, col in enumerate(columns):
+            for g, rs in groups.items():
+                done = [r for r in rs if r.get("outcome") == "completed" and r.get(col) is not None]
+                x = [float(r[col]) for r in done]
+                axes[0][j].scatter(x, [r.get("max_ee_pos_error_m") for r in done], s=6, label=g)
+                axes[1][j].scatter(x, [_max_deflection(r) for r in done], s=6, label=g)
+            axes[1][j].set_xlabel(_label(col))
+            for ax in (axes[0][j], axes[1][j]):
+                ax.set_yscale("log")
+                ax.grid(True, alpha=0.3)
+        axes[0][0].set_ylabel("max EE position error [m]")
+        axes[1][0].set_ylabel("max deflection j1-j3 [rad]")
+        axes[0][-1].legend(fontsize=8, markerscale=2)
+        fig.tight_layout()
+        fig.savefig(folder / "error_vs_size.png", dpi=110)
+        plt.close(fig)
 
     # Parameter space by outcome.
     pairs = list(itertools.combinations(columns, 2)) or [(c, c) for c in columns[:1]]
