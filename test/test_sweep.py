@@ -288,3 +288,25 @@ def test_report_of_an_empty_folder_is_a_usage_error(
     assert sweep_main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no table.parquet or rows.jsonl" in err
+
+
+def test_address_attaches_to_a_running_cluster_and_leaves_it_running() -> None:
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster:
+        rows = engine.run_samples([_short("remote")], address=cluster.scheduler_address)
+        assert rows[0]["outcome"] == "completed" and rows[0]["steps"] == 301
+        with Client(cluster.scheduler_address) as client:  # still there for the next sweep
+            assert len(client.scheduler_info()["workers"]) == 1
+
+
+def test_an_unreachable_address_is_one_line_and_exit_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(engine, "CONNECT_TIMEOUT_S", 2.0)
+    spec = _spec(tmp_path, f"scenario: {SIM2}\nend_time: 0.1\n")
+    out = str(tmp_path / "o")
+    args = ["run", str(spec), "--out", out, "--address", "tcp://127.0.0.1:9", "--quiet"]
+    assert sweep_main(args) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot reach the scheduler at tcp://127.0.0.1:9" in err, err

@@ -32,6 +32,7 @@ SAMPLES_FILE = "samples.json"
 # Workers a task may take down before it is given up (dask's distributed.scheduler.
 # allowed-failures): a worker killed once by a transient cause is retried.
 ALLOWED_FAILURES = 3
+CONNECT_TIMEOUT_S = 20.0  # to reach a scheduler given by address
 
 Row = dict[str, Any]
 Task = Callable[[Mapping[str, Any]], Row]
@@ -64,7 +65,7 @@ def _client(address: str | None, workers: int | None) -> Any:
     )
     try:
         if address:
-            return Client(address, timeout="20s")
+            return Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
         n = workers or default_workers()
         # One thread per worker (the runs are CPU-bound); BLAS single-threaded in the workers.
         os.environ.setdefault("OMP_NUM_THREADS", "1")
