@@ -109,6 +109,38 @@ def _pct(values: list[float], q: float) -> str:
     return f"{np.percentile(v, q):.3g}" if v else "n/a"
 
 
+def _sign_table(
+    rows: Sequence[dict[str, Any]], groups: dict[str, list[dict[str, Any]]]
+) -> list[str]:
+    """Per ``x.<target>.signs`` column and group with failures: how often element i was
+    lowered (sign -1) among the runs that did not complete, against among all runs."""
+    names: list[str] = []
+    for r in rows:
+        names.extend(k for k in r if k.endswith(".signs") and k not in names)
+    out: list[str] = []
+    for name in names:
+        for g, rs in groups.items():
+            signed = [r for r in rs if isinstance(r.get(name), list)]
+            bad = [r for r in signed if r.get("outcome") != "completed"]
+            if not bad:
+                continue
+            n = len(signed[0][name])
+            if not out:
+                out += [
+                    "Signs of the errors (per element: share lowered among the runs that did "
+                    "not complete / among all runs):",
+                    "",
+                ]
+            low_bad = np.mean([[v < 0 for v in r[name]] for r in bad], axis=0)
+            low_all = np.mean([[v < 0 for v in r[name]] for r in signed], axis=0)
+            cells = ", ".join(
+                f"{i + 1}: {b:.0%} / {a:.0%}"
+                for i, b, a in zip(range(n), low_bad, low_all, strict=True)
+            )
+            out.append(f"- {g}, {_label(name)} ({len(bad)} runs): {cells}")
+    return out + ([""] if out else [])
+
+
 def write_report(
     dirs: Sequence[str | os.PathLike[str]],
     out: str | os.PathLike[str] | None = None,
@@ -259,6 +291,7 @@ def write_report(
         fig.savefig(folder / "parameter_space.png", dpi=110)
         plt.close(fig)
 
+    lines += _sign_table(rows, groups)
     reasons: dict[str, int] = {}
     for r in rows:
         if r.get("outcome") != "completed":
