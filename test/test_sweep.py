@@ -278,6 +278,7 @@ def test_report_counts_outcomes_and_draws_the_figures(tmp_path: Path) -> None:
         "2 x sim2 (vsc): tau beyond limit" not in text
         and "1 x sim2 (vsc): tau beyond limit" in text
     )
+    assert "![error_vs_size.png](error_vs_size.png)" in text
     for f in ("success_rate.png", "distributions.png", "error_vs_size.png", "parameter_space.png"):
         assert (folder / f).stat().st_size > 1000
 

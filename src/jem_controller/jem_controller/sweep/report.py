@@ -303,7 +303,12 @@ def write_report(
         lines.append("")
     figures = [
         f
-        for f in ("success_rate.png", "distributions.png", "parameter_space.png")
+        for f in (
+            "success_rate.png",
+            "distributions.png",
+            "error_vs_size.png",
+            "parameter_space.png",
+        )
         if (folder / f).is_file()
     ]
     lines += [f"![{f}]({f})" for f in figures]
