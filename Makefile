@@ -5,8 +5,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-PKGS := src/jem_msgs_py src/jem_dynamics_sim src/jem_controller
-PKG_META := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+PKGS := src/jem_msgs_py src/jem_description src/jem_dynamics_sim src/jem_controller src/jem_bringup
+PKG_META := $(foreach p,$(PKGS),$(wildcard $(p)/setup.py $(p)/setup.cfg $(p)/package.xml))
 # The compiled core: rebuilt (incrementally, in src/jem_core/build) when a source changes.
 CORE := src/jem_core
 CORE_SRC := $(CORE)/CMakeLists.txt $(CORE)/pyproject.toml $(wildcard $(CORE)/src/*.cpp $(CORE)/src/*.hpp)

@@ -92,7 +92,7 @@ def _old_encoder(table: dict[str, Any]):
 
 def _new_encoder(table: dict[str, Any]):
     """The runner now: :class:`StepMessages` (fixed CDR layouts, one batch per node)."""
-    from jem_controller.runner.step_messages import StepMessages
+    from jem_bringup.runner.step_messages import StepMessages
 
     steps = StepMessages(set(table))
 
@@ -105,7 +105,7 @@ def _new_encoder(table: dict[str, Any]):
 
 def step_path(n_steps: int = 10_000, repeats: int = 5) -> dict[str, dict[str, float]]:
     """Median us per step and messages per second of each encoder x backend (module doc)."""
-    from jem_controller.runner.step_messages import step_topics
+    from jem_bringup.runner.step_messages import step_topics
     from jem_msgs_py import topics
     from jem_msgs_py.recorder_node import contract_topics
 

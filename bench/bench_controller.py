@@ -22,8 +22,8 @@ import numpy as np
 from jem_controller.config import ControllerConfig, PathSpec, SwitchingSpec
 from jem_controller.controller import Controller
 from jem_controller.quantities import QuantityEvaluator
+from jem_description.model import Q0, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, load_model
 
 DT = 1e-3  # [s]
 # ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).

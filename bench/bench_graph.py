@@ -93,7 +93,7 @@ def _bag_figures(bag: Path) -> dict:
 
 def _summary(bag: Path, end_time_s: float) -> dict:
     """``summary.json``'s figures of a Sim 2 bag (the runner's own code)."""
-    from jem_controller.runner.summary import collect_bag, summarize
+    from jem_bringup.runner.summary import collect_bag, summarize
 
     return summarize(
         collect_bag(bag),

@@ -1,7 +1,7 @@
 """Offline throughput: plant + controller + bag writing steps per second, per law.
 
 Runs the shipped scenarios (Sim 1 rmc, Sim 2 vsc, Sim 4 vsc/mcc) through
-:func:`jem_controller.runner.offline.run_offline` -- the code ``jem_sim run --offline``
+:func:`jem_bringup.runner.offline.run_offline` -- the code ``jem_sim run --offline``
 runs -- cut to ``--end-time`` simulated seconds, and divides the steps by the wall time
 (the bag is written to a temporary folder and deleted). ``--profile`` prints a cProfile
 excerpt of one law instead.
@@ -30,11 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
+from jem_bringup.runner import offline
+from jem_bringup.runner.offline import run_offline
+from jem_bringup.runner.plant_setup import plant_setup
+from jem_bringup.runner.scenario import load_scenario
 from jem_controller.controller_params import build_config, resolve_values
-from jem_controller.runner import offline
-from jem_controller.runner.offline import run_offline
-from jem_controller.runner.plant_setup import plant_setup
-from jem_controller.runner.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "params" / "scenarios"
 LAW_SCENARIO = {"rmc": "sim1.yaml", "vsc": "sim2.yaml", "mcc": "sim4.yaml"}

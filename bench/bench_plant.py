@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pinocchio as pin
 
+from jem_description.model import Q0, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, load_model
 from jem_dynamics_sim.sensors import Sensors
 
 # ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).

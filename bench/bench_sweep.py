@@ -1,7 +1,7 @@
 """The sweep engine: scaling 2 workers vs 1, throughput of full runs, engine overhead.
 
 The same samples (Sim 2, vsc, ``--end-time`` s each, a controller-model error of a few
-per cent so no two are alike) go through :func:`jem_controller.sweep.run_samples` on a
+per cent so no two are alike) go through :func:`jem_bringup.sweep.run_samples` on a
 local Dask cluster of 1 worker and of 2 workers. The task times its own run inside the
 worker, so
 
@@ -23,8 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from jem_controller.sweep import run_samples
-from jem_controller.sweep.sample import run_sample
+from jem_bringup.sweep import run_samples
+from jem_bringup.sweep.sample import run_sample
 
 SIM2 = str(Path(__file__).resolve().parents[1] / "params" / "scenarios" / "sim2.yaml")
 SMOKE = {"end_time_s": 0.2, "runs": 2}

@@ -28,7 +28,7 @@ jem_hil_bridge:
     # |effort| bound of j4-j12 [N m], as jem_plant: efforts beyond it are rejected; an entry 0
     # takes that joint's effort limit from the URDF
     torque_limit: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    # model file (URDF); empty = the one shipped with jem_dynamics_sim
+    # model file (URDF); empty = the one shipped with jem_description
     urdf_path: ""
     # history depth of the state, command and clock topics (reliable)
     qos_depth: 1000

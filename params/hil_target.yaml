@@ -24,7 +24,7 @@ jem_hil_target:
     damping_macro: [10.0, 10.0, 10.0]
     # joint damping D_m of j4-j12 [N m s/rad]
     damping_mini: [10.0, 10.0, 10.0, 8.0, 8.0, 8.0, 8.0, 8.0, 8.0]
-    # model file (URDF); empty = the one shipped with jem_dynamics_sim
+    # model file (URDF); empty = the one shipped with jem_description
     urdf_path: ""
     # |effort| bound of j4-j12 [N m]; efforts beyond it are rejected; an entry 0 takes that
     # joint's effort limit from the URDF

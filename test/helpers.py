@@ -247,7 +247,7 @@ def start_bridge_to_socket(
     """
     import socket
 
-    from jem_controller.runner.hil import free_udp_port
+    from jem_bringup.runner.hil import free_udp_port
 
     target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     target.bind(("127.0.0.1", 0))

@@ -22,7 +22,7 @@ import yaml
 from bag_fixtures import write_run_bag
 from helpers import PARAMS_DIR, ros_env, run_cli, script
 
-from jem_controller.runner.scenario import ScenarioError, load_scenario
+from jem_bringup.runner.scenario import ScenarioError, load_scenario
 from jem_dynamics_sim import hil_protocol as hp
 from jem_msgs_py.params import ParamError, check_params_file
 
@@ -354,9 +354,9 @@ def test_a_node_failing_at_shutdown_does_not_undo_a_completed_run(
 ) -> None:
     """The plant completed; the controller then exited 1 when stopped: exit 0, and the
     summary names the controller, its code, the signal and its last log line."""
+    from jem_bringup.runner import graph, offline
     from jem_controller import sim_cli
     from jem_controller.controller_params import build_config, resolve_values
-    from jem_controller.runner import graph, offline
 
     def fake_graph(scenario, bag_dir, *, end_time_s, **_kw):  # a real bag, a failed stop
         config = build_config(resolve_values(scenario.controller))
@@ -370,7 +370,7 @@ def test_a_node_failing_at_shutdown_does_not_undo_a_completed_run(
         )
 
     def _setup(scenario, end_time_s):
-        from jem_controller.runner.plant_setup import plant_setup
+        from jem_bringup.runner.plant_setup import plant_setup
 
         return plant_setup(scenario.plant, end_time_s)
 
@@ -388,8 +388,8 @@ def test_a_node_failing_at_shutdown_does_not_undo_a_completed_run(
 def test_stop_failure_names_the_node_the_code_the_signal_and_the_reason(tmp_path: Path) -> None:
     import signal
 
-    from jem_controller.runner.graph import stop_failure
-    from jem_controller.runner.procs import ManagedProcess
+    from jem_bringup.runner.graph import stop_failure
+    from jem_bringup.runner.procs import ManagedProcess
 
     log = tmp_path / "n.log"
     log.write_text("starting\nRuntimeError: the context is invalid\n")

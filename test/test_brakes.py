@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from jem_description.model import Q0, load_model
 from jem_dynamics_sim.brakes import BrakedArm
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, load_model
 from jem_dynamics_sim.sensors import Sensors
 
 

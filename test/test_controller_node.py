@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray, String
 from jem_controller.controller import Controller
 from jem_controller.controller_node import EXIT_DIVERGED, step_time_s
 from jem_controller.controller_params import SPECS, build_config, resolve_values
-from jem_dynamics_sim.model import Q0, load_model
+from jem_description.model import Q0, load_model
 from jem_msgs_py import qos, status, topics
 from jem_msgs_py.convert import make_joint_state, stamp_to_ns
 from jem_msgs_py.params import ParamError

@@ -31,9 +31,9 @@ from jem_controller.config import (
 )
 from jem_controller.controller import Controller
 from jem_controller.quantities import QuantityEvaluator
+from jem_description.model import Q0, load_model
 from jem_dynamics_sim.brakes import BrakedArm
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, load_model
 
 REL = 1e-12
 OUTPUT_FIELDS = (

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 from helpers import PARAMS_DIR
 
+from jem_bringup.runner.plant_setup import plant_setup
+from jem_bringup.runner.scenario import load_scenario
 from jem_controller.controller import Controller
 from jem_controller.controller_params import build_config, resolve_values
-from jem_controller.runner.plant_setup import plant_setup
-from jem_controller.runner.scenario import load_scenario
 from jem_dynamics_sim.brakes import BrakedArm
 
 SCENARIOS = ("sim1", "sim2", "sim3", "sim4", "sim4_auto")

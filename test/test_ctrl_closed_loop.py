@@ -14,8 +14,8 @@ from jem_controller.config import (
     SwitchingSpec,
 )
 from jem_controller.controller import Controller
+from jem_description.model import Q0, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, load_model
 from jem_msgs_py import status
 from jem_msgs_py.status import Mode
 

@@ -9,7 +9,7 @@ import pytest
 
 from jem_controller.measures import compute_measures, row_normalised, sigma_ratio
 from jem_controller.quantities import QuantityEvaluator, default_model, initial_configuration
-from jem_dynamics_sim.model import default_urdf_path, load_model
+from jem_description.model import default_urdf_path, load_model
 
 
 @pytest.fixture(scope="module")

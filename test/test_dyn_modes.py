@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from jem_description.model import PASSIVE, Q0, load_model, lock_mini_arm
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 from jem_dynamics_sim.modal import macro_modes
-from jem_dynamics_sim.model import PASSIVE, Q0, load_model, lock_mini_arm
 
 K_M = np.full(3, 8000.0)  # [N m/rad]
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from jem_description.model import ACTIVE, PASSIVE, Q0, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import ACTIVE, PASSIVE, Q0, load_model
 from jem_dynamics_sim.sensors import Measurement, SensorParams, Sensors
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from jem_description.model import ACTIVE, PASSIVE, Q0, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import ACTIVE, PASSIVE, Q0, load_model
 
 NO_DAMPING = {"damping_macro": np.zeros(3), "damping_mini": np.zeros(9)}
 

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from test_hil_bridge import SESSION, Diag, _commands, _state
 
-from jem_dynamics_sim.model import Q0
+from jem_description.model import Q0
 from jem_msgs_py import qos, topics
 from jem_msgs_py.convert import make_joint_state, stamp_to_ns
 from jem_msgs_py.topics import ACTIVE_JOINT_NAMES, JOINT_NAMES

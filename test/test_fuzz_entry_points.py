@@ -148,7 +148,7 @@ def test_jem_sim_scenario_files(data: bytes, capsys: pytest.CaptureFixture[str])
 @given(edits=st.lists(_edit, min_size=1, max_size=3))
 def test_jem_sim_graph_refuses_in_one_line_and_leaves_no_process(edits) -> None:
     """Through the ROS graph: a refused scenario starts no node (no process in its group)."""
-    from jem_controller.runner.scenario import load_scenario
+    from jem_bringup.runner.scenario import load_scenario
 
     data = mutate(SIM2.read_bytes(), edits) + b"\njem_recordr: {ros__parameters: {}}\n"
     with tempfile.TemporaryDirectory() as tmp:

@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from helpers import start_bridge_to_socket
 from sensor_msgs.msg import JointState
 
-from jem_controller.runner.hil import free_udp_port
+from jem_bringup.runner.hil import free_udp_port
 from jem_dynamics_sim import hil_protocol as hp
 from jem_msgs_py import diagnostics, qos
 from jem_msgs_py.convert import make_joint_state, stamp_to_ns

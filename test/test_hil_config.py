@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from jem_controller.runner.hil import BRIDGE_NODE, TARGET_NODE, hil_sections
-from jem_controller.runner.scenario import load_scenario
+from jem_bringup.runner.hil import BRIDGE_NODE, TARGET_NODE, hil_sections
+from jem_bringup.runner.scenario import load_scenario
 from jem_dynamics_sim.hil_config import (
     BRIDGE_SPECS,
     PHYSICS_PARAMS,

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 import yaml
 
-from jem_controller.runner.hil import free_udp_port
+from jem_bringup.runner.hil import free_udp_port
 from jem_msgs_py.bag import BagReader
 
 REPO = Path(__file__).resolve().parents[1]

@@ -20,11 +20,11 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from jem_description.model import load_model
 from jem_dynamics_sim import hil_protocol as hp
 from jem_dynamics_sim.brakes import BrakedArm
 from jem_dynamics_sim.hil_config import TARGET_SPECS, build_target_config
 from jem_dynamics_sim.hil_target import Target
-from jem_dynamics_sim.model import load_model
 
 pytestmark = pytest.mark.timeout(60)
 MODEL = load_model()

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from jem_dynamics_sim.model import (
+from jem_description.model import (
     ACTIVE,
     JOINT_NAMES,
     PASSIVE,

@@ -15,8 +15,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+from jem_description.model import ACTIVE, JOINT_NAMES, PASSIVE, Q0, default_urdf_path, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import ACTIVE, JOINT_NAMES, PASSIVE, Q0, default_urdf_path, load_model
 
 mujoco = pytest.importorskip("mujoco")
 

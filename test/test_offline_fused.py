@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from helpers import PARAMS_DIR
 
+from jem_bringup.runner import chunk_messages, offline
+from jem_bringup.runner.offline import fused_loop_possible, run_offline
+from jem_bringup.runner.plant_setup import plant_setup
+from jem_bringup.runner.scenario import Scenario, load_scenario
 from jem_controller.controller_params import build_config, resolve_values
-from jem_controller.runner import chunk_messages, offline
-from jem_controller.runner.offline import fused_loop_possible, run_offline
-from jem_controller.runner.plant_setup import plant_setup
-from jem_controller.runner.scenario import Scenario, load_scenario
 from jem_msgs_py import topics
 from jem_msgs_py.bag import scan
 

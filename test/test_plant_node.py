@@ -245,8 +245,8 @@ def test_realtime_end_time_exits_0(run_node, params_file, ros_peer):
 
 
 def test_build_config_defaults_are_the_papers() -> None:
+    from jem_description.model import Q0, load_model
     from jem_dynamics_sim.dynamics import PlantParams
-    from jem_dynamics_sim.model import Q0, load_model
     from jem_dynamics_sim.plant_config import build_config, default_values
 
     model = load_model()
@@ -258,7 +258,7 @@ def test_build_config_defaults_are_the_papers() -> None:
 
 
 def test_build_config_limits_end_step_and_bad_dt() -> None:
-    from jem_dynamics_sim.model import load_model
+    from jem_description.model import load_model
     from jem_dynamics_sim.plant_config import build_config, default_values
     from jem_msgs_py.params import ParamError
 

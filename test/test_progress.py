@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from jem_controller.sim_cli import Progress
+from jem_bringup.sim_cli import Progress
 
 
 class _Terminal(io.StringIO):

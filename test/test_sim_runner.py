@@ -18,13 +18,13 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from helpers import PARAMS_DIR, REPO_ROOT, ros_env, run_cli, script
 
+from jem_bringup.runner import summary as sm
+from jem_bringup.runner.plant_setup import plant_setup
+from jem_bringup.runner.procs import ManagedProcess
+from jem_bringup.runner.recording import recorded_topics
+from jem_bringup.runner.scenario import ScenarioError, load_scenario
 from jem_controller.controller_params import SPECS as CONTROLLER_SPECS
 from jem_controller.controller_params import build_config, resolve_values
-from jem_controller.runner import summary as sm
-from jem_controller.runner.plant_setup import plant_setup
-from jem_controller.runner.procs import ManagedProcess
-from jem_controller.runner.recording import recorded_topics
-from jem_controller.runner.scenario import ScenarioError, load_scenario
 from jem_dynamics_sim.plant_config import PLANT_SPECS
 from jem_msgs_py import status as st
 from jem_msgs_py import topics
@@ -145,7 +145,7 @@ def test_stop_leaves_no_grandchild(tmp_path: Path) -> None:
 def test_nodes_die_with_a_killed_runner(tmp_path: Path) -> None:
     pid_file = tmp_path / "child.pid"
     runner = (
-        "import sys, time; from jem_controller.runner.procs import ManagedProcess; "
+        "import sys, time; from jem_bringup.runner.procs import ManagedProcess; "
         "p = ManagedProcess('child', ['sleep', '60']); p.start(); "
         f"open({str(pid_file)!r}, 'w').write(str(p.pid)); time.sleep(60)"
     )
@@ -300,7 +300,7 @@ def test_fast_cdr_readers_agree_with_rclpy(frame: str, names: tuple[str, ...]) -
 
 
 def test_launch_file_parses_and_starts_the_three_nodes() -> None:
-    path = REPO_ROOT / "src" / "jem_controller" / "launch" / "jem_sim.launch.py"
+    path = REPO_ROOT / "src" / "jem_bringup" / "launch" / "jem_sim.launch.py"
     tree = ast.parse(path.read_text())
     funcs = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
     assert "generate_launch_description" in funcs
@@ -314,8 +314,8 @@ def test_launch_file_parses_and_starts_the_three_nodes() -> None:
         "jem_controller": "jem_controller",
         "jem_recorder": "jem_msgs_py",
     }
-    setup_py = (REPO_ROOT / "src" / "jem_controller" / "setup.py").read_text()
-    assert 'glob("launch/*.launch.py")' in setup_py  # installed to share/jem_controller/launch
+    setup_py = (REPO_ROOT / "src" / "jem_bringup" / "setup.py").read_text()
+    assert 'glob("launch/*.launch.py")' in setup_py  # installed to share/jem_bringup/launch
 
 
 # -- Ctrl-C of a ROS-graph run --------------------------------------------------------------------
@@ -376,7 +376,7 @@ def test_ctrl_c_stops_every_node_and_still_summarises(tmp_path: Path, ros_domain
 def test_ctrl_c_is_a_flag_that_the_run_loop_polls(tmp_path: Path, ros_domain: int) -> None:
     """A Ctrl-C must not raise wherever the runner happens to be: raised inside rclpy's
     message conversion it became an unrelated RuntimeError and a traceback."""
-    from jem_controller.runner.graph import run_graph
+    from jem_bringup.runner.graph import run_graph
 
     finished: list[float] = []
 

@@ -10,11 +10,11 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 
+from jem_bringup.runner.step_messages import StepMessages, step_topics
 from jem_controller.config import ControllerConfig
 from jem_controller.controller import Controller
 from jem_controller.controller_node import OutputMessages
 from jem_controller.quantities import default_model, initial_configuration
-from jem_controller.runner.step_messages import StepMessages, step_topics
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 from jem_dynamics_sim.sensors import Measurement
 from jem_msgs_py import cdr, topics
@@ -85,11 +85,11 @@ def test_offline_bag_is_in_log_time_order(tmp_path) -> None:
     --strict-message-order), and every recorded topic is in the file, /diagnostics too."""
     from helpers import PARAMS_DIR
 
+    from jem_bringup.runner.offline import run_offline
+    from jem_bringup.runner.plant_setup import plant_setup
+    from jem_bringup.runner.recording import recorded_topics
+    from jem_bringup.runner.scenario import load_scenario
     from jem_controller.controller_params import build_config, resolve_values
-    from jem_controller.runner.offline import run_offline
-    from jem_controller.runner.plant_setup import plant_setup
-    from jem_controller.runner.recording import recorded_topics
-    from jem_controller.runner.scenario import load_scenario
     from jem_msgs_py.bag import BagReader, scan
 
     scenario = load_scenario(PARAMS_DIR / "scenarios" / "sim2.yaml")

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from helpers import REPO_ROOT
 
-from jem_controller.sweep import engine, run_sample, sweep
-from jem_controller.sweep.cli import main as sweep_main
-from jem_controller.sweep.report import write_report
-from jem_controller.sweep.sample import perturbed_model
-from jem_controller.sweep.spec import SpecError, expand, load_spec
+from jem_bringup.sweep import engine, run_sample, sweep
+from jem_bringup.sweep.cli import main as sweep_main
+from jem_bringup.sweep.report import write_report
+from jem_bringup.sweep.sample import perturbed_model
+from jem_bringup.sweep.spec import SpecError, expand, load_spec
 
 SIM2 = str(REPO_ROOT / "params" / "scenarios" / "sim2.yaml")
 SIM4 = str(REPO_ROOT / "params" / "scenarios" / "sim4.yaml")
@@ -94,7 +94,7 @@ def test_spec_errors_are_one_line_and_exit_2(
 
 
 def test_perturbed_model_scales_the_links_and_leaves_the_nominal_alone() -> None:
-    from jem_dynamics_sim.model import load_model
+    from jem_description.model import load_model
 
     model = load_model()
     masses = [model.inertias[j].mass for j in range(1, 13)]
@@ -114,11 +114,11 @@ def test_perturbed_model_scales_the_links_and_leaves_the_nominal_alone() -> None
 def test_a_controller_model_of_its_own_in_the_fused_and_the_per_step_loop(tmp_path: Path) -> None:
     """The fused C++ loop takes a controller model other than the plant's, and gives the
     per-step loop's bag; the summary from the sink is the summary of that bag."""
+    from jem_bringup.runner import summary as sm
+    from jem_bringup.runner.offline import run_offline
+    from jem_bringup.runner.plant_setup import plant_setup
+    from jem_bringup.runner.scenario import load_scenario
     from jem_controller.controller_params import build_config, resolve_values
-    from jem_controller.runner import summary as sm
-    from jem_controller.runner.offline import run_offline
-    from jem_controller.runner.plant_setup import plant_setup
-    from jem_controller.runner.scenario import load_scenario
 
     scenario = load_scenario(SIM2)
     config = build_config(resolve_values(scenario.controller))

@@ -31,13 +31,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from jem_bringup.runner.plant_setup import plant_setup
+from jem_bringup.runner.scenario import load_scenario
 from jem_controller.controller import Controller
 from jem_controller.controller_params import build_config, resolve_values
 from jem_controller.quantities import QuantityEvaluator
-from jem_controller.runner.plant_setup import plant_setup
-from jem_controller.runner.scenario import load_scenario
+from jem_description.model import Q0
 from jem_dynamics_sim.brakes import BrakedArm
-from jem_dynamics_sim.model import Q0
 from jem_msgs_py.params import ParamError
 from jem_msgs_py.status import Mode
 

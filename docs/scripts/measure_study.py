@@ -22,8 +22,8 @@ import numpy as np
 from jem_controller.config import ControllerConfig, PathSpec, SwitchingSpec
 from jem_controller.controller import Controller
 from jem_controller.measures import Measures
+from jem_description.model import Q0, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, load_model
 from jem_msgs_py import status
 
 DT = 1e-3  # [s]

@@ -49,8 +49,8 @@ import numpy as np
 from jem_controller.config import NULL_SPACES, ControllerConfig, Gains, PathSpec, SwitchingSpec
 from jem_controller.controller import Controller
 from jem_controller.quantities import Quantities
+from jem_description.model import Q0, ModelError, default_urdf_path, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
-from jem_dynamics_sim.model import Q0, ModelError, default_urdf_path, load_model
 
 SAMPLE_TIMES = (0.0, 5.0, 8.0, 10.0, 12.0, 15.0)  # [s], the table's columns
 MEASURE_NAMES = (

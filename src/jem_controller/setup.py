@@ -1,21 +1,16 @@
 """JEM-RMS/SFA path tracking: rmc, vsc and mcc laws, det A switching, controller node."""
 
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = "jem_controller"
 
-# Params and scenarios live at the repository root (shared by all packages);
-# they are installed into this package's share folder for ros2 run/launch.
+# Params live at the repository root (shared by all packages); the controller's is
+# installed into this package's share folder for ros2 run.
 PARAMS = "../../params"
 DATA_FILES = [
     (f"share/{PACKAGE}/params", [f"{PARAMS}/{f}" for f in ["controller.yaml"]]),
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
     (f"share/{PACKAGE}", ["package.xml"]),
-    (f"share/{PACKAGE}/params/scenarios", sorted(glob(f"{PARAMS}/scenarios/*.yaml"))),
-    (f"share/{PACKAGE}/params/sweeps", sorted(glob(f"{PARAMS}/sweeps/*.yaml"))),
-    (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
 ]
 
 setup(
@@ -24,7 +19,7 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={PACKAGE: ["py.typed"]},
     data_files=DATA_FILES,
-    install_requires=["setuptools", "numpy", "PyYAML", "distributed", "pyarrow"],
+    install_requires=["setuptools", "numpy", "PyYAML"],
     zip_safe=False,
     maintainer="JEM-RMS/SFA control suite maintainers",
     maintainer_email="maintainers@jem-rms-sfa.invalid",
@@ -34,8 +29,6 @@ setup(
     entry_points={
         "console_scripts": [
             "jem_controller = jem_controller.controller_node:main",
-            "jem_sim = jem_controller.sim_cli:main",
-            "jem_sweep = jem_controller.sweep.cli:main",
         ],
     },
 )

@@ -3,12 +3,14 @@
 <package format="3">
   <name>jem_dynamics_sim</name>
   <version>0.1.0</version>
-  <description>Simulated JEM-RMS/SFA plant: URDF model, Pinocchio flexible-joint dynamics, encoders and resolvers, the 1 kHz plant node, and the hardware-in-the-loop bridge and stand-in target.</description>
+  <description>Simulated JEM-RMS/SFA plant: Pinocchio flexible-joint dynamics, encoders and resolvers, the 1 kHz plant node, and the hardware-in-the-loop bridge and stand-in target.</description>
   <maintainer email="maintainers@jem-rms-sfa.invalid">JEM-RMS/SFA control suite maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>jem_msgs_py</exec_depend>
+  <exec_depend>jem_description</exec_depend>
+  <exec_depend>jem_core</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -1,6 +1,4 @@
-"""Simulated JEM-RMS/SFA plant: URDF, flexible-joint dynamics, plant node, HIL bridge."""
-
-from glob import glob
+"""Simulated JEM-RMS/SFA plant: flexible-joint dynamics, sensors, plant node, HIL bridge."""
 
 from setuptools import find_packages, setup
 
@@ -16,14 +14,13 @@ DATA_FILES = [
     ),
     ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
     (f"share/{PACKAGE}", ["package.xml"]),
-    (f"share/{PACKAGE}/urdf", glob(f"{PACKAGE}/urdf/*.urdf")),
 ]
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["urdf/*.urdf", "py.typed"]},
+    package_data={PACKAGE: ["py.typed"]},
     data_files=DATA_FILES,
     install_requires=["setuptools", "numpy", "PyYAML"],
     zip_safe=False,

@@ -220,7 +220,7 @@ class ControllerNode:
     def __init__(self) -> None:
         from rclpy.node import Node
 
-        from jem_dynamics_sim.plant_config import load_model_parameter
+        from jem_msgs_py.params import load_model_parameter
 
         self.node = Node(topics.CONTROLLER_NODE, namespace=topics.DEFAULT_NAMESPACE)
         self.values = declare_parameters(self.node, SPECS)

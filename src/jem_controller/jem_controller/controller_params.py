@@ -223,7 +223,7 @@ SPECS: tuple[ParamSpec, ...] = (
         "urdf_path",
         "string",
         "",
-        "URDF of the arm; empty: the model installed with jem_dynamics_sim",
+        "URDF of the arm; empty: the model installed with jem_description",
     ),
     ParamSpec(
         "use_motor_states",

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from jem_dynamics_sim.model import Q0, load_model
+from jem_description.model import Q0, load_model
 
 MACRO = slice(0, 3)  # j1..j3, passive flexible
 MINI = slice(3, 12)  # j4..j12, actuated
@@ -57,7 +57,7 @@ MINI_ROOT_JOINT = "j4"
 
 
 def default_model(urdf_path: str | os.PathLike | None = None) -> pin.Model:
-    """The plant's model (``jem_dynamics_sim.model.load_model``): the controller's model too."""
+    """The plant's model (``jem_description.model.load_model``): the controller's model too."""
     return load_model(urdf_path)
 
 

@@ -1,6 +1,6 @@
 // A Pinocchio model rebuilt in C++ from the arrays that describe a Python pin.Model.
 //
-// The Python side loads and checks the URDF (jem_dynamics_sim.model) and may change the
+// The Python side loads and checks the URDF (jem_description.model) and may change the
 // model afterwards (a reduced model with the mini arm locked, a controller model with other
 // parameters). Rather than parse the URDF a second time, the binding receives the model
 // itself as arrays: per joint its parent, type, axis, placement and inertia, plus the tool

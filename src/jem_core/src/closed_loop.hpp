@@ -1,6 +1,6 @@
 // The offline runner's closed loop in C++: measure, controller step, divergence stop, the plant
 // node's effort check, plant step, for a run of steps, every step's values into one record row.
-// It replaces jem_controller.runner.offline's per-step Python loop when the measurement is the
+// It replaces jem_bringup.runner.offline's per-step Python loop when the measurement is the
 // plant state itself (no sensor noise or quantisation, brakes released); the Python code stays
 // the reference for every other case and produces the messages of the rare events.
 #pragma once

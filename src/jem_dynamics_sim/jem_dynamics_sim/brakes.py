@@ -5,7 +5,7 @@ would: zero motor torque on joints 4-12 and the joint brakes on. A braked
 joint does not move, so the arm becomes the macro arm (joints 1-3, still
 flexible, still damped) carrying a rigid mini arm locked at its current
 angles. That is integrated exactly as the full plant, on the reduced model
-of :func:`jem_dynamics_sim.model.lock_mini_arm` (whose joint-space inertia is
+of :func:`jem_description.model.lock_mini_arm` (whose joint-space inertia is
 the block H_M(q) of M(q), paper eq. 17, at the locked configuration).
 
 Engaging the brakes is an impulsive constraint qd_m -> 0. The brake impulse
@@ -28,8 +28,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from jem_description.model import N_PASSIVE, lock_mini_arm
+
 from .dynamics import FlexibleJointPlant, PlantParams
-from .model import N_PASSIVE, lock_mini_arm
 
 
 class BrakedArm:

@@ -38,7 +38,7 @@ compare the compiled step against.
 
 The plant also works on a chain of any length whose first three joints are
 the flexible ones (e.g. the macro arm with the mini arm locked, see
-:func:`jem_dynamics_sim.model.lock_mini_arm`); then ``tau`` has ``nv - 3``
+:func:`jem_description.model.lock_mini_arm`); then ``tau`` has ``nv - 3``
 entries.
 """
 
@@ -50,7 +50,7 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
-from .model import N_PASSIVE, default_urdf_path, load_model
+from jem_description.model import N_PASSIVE, default_urdf_path, load_model
 
 BACKENDS = ("compiled", "reference")
 # ABA's WORLD convention: the same accelerations to round-off as LOCAL (1e-16 relative here),

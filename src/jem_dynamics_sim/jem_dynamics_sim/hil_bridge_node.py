@@ -67,11 +67,16 @@ from jem_msgs_py.convert import (
     ns_to_stamp,
     stamp_to_ns,
 )
-from jem_msgs_py.params import EXIT_OK, ParamError, declare_parameters, node_main
+from jem_msgs_py.params import (
+    EXIT_OK,
+    ParamError,
+    declare_parameters,
+    load_model_parameter,
+    node_main,
+)
 
 from . import hil_protocol as hp
 from .hil_config import BRIDGE_SPECS, BridgeConfig, build_bridge_config
-from .plant_config import load_model_parameter
 
 DESCRIPTION = (
     "Hardware-in-the-loop bridge: jem_plant's topics (joint_states, motor_states, "

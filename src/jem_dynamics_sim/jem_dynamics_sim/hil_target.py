@@ -53,12 +53,17 @@ from collections.abc import Callable
 
 import numpy as np
 
-from jem_msgs_py.params import EXIT_OK, ParamError, declare_parameters, node_main
+from jem_msgs_py.params import (
+    EXIT_OK,
+    ParamError,
+    declare_parameters,
+    load_model_parameter,
+    node_main,
+)
 
 from . import hil_protocol as hp
 from .brakes import BrakedArm
 from .hil_config import TARGET_SPECS, TargetConfig, build_target_config
-from .plant_config import load_model_parameter
 from .sensors import Sensors
 
 NAME = "jem_hil_target"

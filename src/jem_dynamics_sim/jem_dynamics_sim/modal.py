@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .model import PASSIVE
+from jem_description.model import PASSIVE
 
 
 @dataclass(frozen=True)

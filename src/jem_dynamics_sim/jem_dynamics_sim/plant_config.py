@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from jem_msgs_py.params import ParamError, ParamSpec
+from jem_description.model import Q0_DEG
+from jem_msgs_py.params import ParamError, ParamSpec, load_model_parameter
 from jem_msgs_py.rt_sched import RT_SPECS, RtSettings, settings_from
 
 from .dynamics import BACKENDS, PlantParams
-from .model import Q0_DEG, ModelError, load_model
 from .sensors import SensorParams
 
 MODES = ("lockstep", "realtime")
@@ -88,7 +88,7 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         "urdf_path",
         "string",
         "",
-        "model file (URDF); empty = the one shipped with jem_dynamics_sim",
+        "model file (URDF); empty = the one shipped with jem_description",
     ),
     ParamSpec(
         "torque_limit",
@@ -214,20 +214,6 @@ class PlantConfig:
     log_throttle_s: float
     # Scheduling of the loop thread; the default leaves it unchanged.
     rt: RtSettings = field(default_factory=RtSettings)
-
-
-def load_model_parameter(urdf_path: str, node: str | None = None) -> Any:
-    """The model a node's ``urdf_path`` parameter names (empty: the packaged URDF).
-
-    Raises:
-        ParamError: the file is unusable; a bad model is bad configuration (exit 2,
-            one line naming the parameter, and ``node`` when given).
-    """
-    try:
-        return load_model(urdf_path or None)
-    except ModelError as exc:
-        where = f" of {node}" if node else ""
-        raise ParamError(f"parameter 'urdf_path'{where}: {exc}") from None
 
 
 def build_config(values: Mapping[str, Any], model: Any | None = None) -> PlantConfig:

@@ -83,6 +83,7 @@ from jem_msgs_py.params import (
     EXIT_FAILURE,
     EXIT_OK,
     declare_parameters,
+    load_model_parameter,
     node_main,
 )
 from jem_msgs_py.rt_sched import apply as apply_rt_sched
@@ -90,7 +91,7 @@ from jem_msgs_py.take import take_pending
 
 from .brakes import BrakedArm
 from .cycle_stats import LatenessHistogram
-from .plant_config import PLANT_SPECS, PlantConfig, build_config, load_model_parameter
+from .plant_config import PLANT_SPECS, PlantConfig, build_config
 from .sensors import Sensors
 
 DESCRIPTION = (

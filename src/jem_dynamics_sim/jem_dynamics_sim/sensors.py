@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from jem_description.model import N_PASSIVE
+
 from .dynamics import FlexibleJointPlant
-from .model import N_PASSIVE
 
 
 @dataclass(frozen=True)

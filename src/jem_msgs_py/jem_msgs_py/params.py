@@ -692,3 +692,19 @@ def _teardown(rclpy: Any) -> None:
             return
         except KeyboardInterrupt:
             continue
+
+
+def load_model_parameter(urdf_path: str, node: str | None = None) -> Any:
+    """The model a node's ``urdf_path`` parameter names (empty: the packaged URDF).
+
+    Raises:
+        ParamError: the file is unusable; a bad model is bad configuration (exit 2,
+            one line naming the parameter, and ``node`` when given).
+    """
+    from jem_description.model import ModelError, load_model  # pinocchio: only when used
+
+    try:
+        return load_model(urdf_path or None)
+    except ModelError as exc:
+        where = f" of {node}" if node else ""
+        raise ParamError(f"parameter 'urdf_path'{where}: {exc}") from None

@@ -54,8 +54,8 @@ class UrdfJoint:
 
 
 def default_urdf_text() -> str:
-    """The URDF of the arm as the plant ships it (``jem_dynamics_sim/urdf``)."""
-    path = resources.files("jem_dynamics_sim") / "urdf" / "jem_rms_sfa.urdf"
+    """The URDF of the arm as jem_description ships it (``jem_description/urdf``)."""
+    path = resources.files("jem_description") / "urdf" / "jem_rms_sfa.urdf"
     return path.read_text(encoding="utf-8")
 
 

@@ -1,6 +1,6 @@
 """The distributed engine of the sweeps: Dask distributed, local or on a cluster.
 
-:func:`run_samples` maps a task (default :func:`~jem_controller.sweep.sample.run_sample`)
+:func:`run_samples` maps a task (default :func:`~jem_bringup.sweep.sample.run_sample`)
 over sample descriptions on a Dask cluster and returns one row per sample, in order.
 :func:`sweep` does the same into a folder, resumably: each finished row is appended to
 ``rows.jsonl`` as it arrives, a rerun skips the ids found there, and ``table.parquet``
@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from jem_controller.sweep.sample import run_sample
+from jem_bringup.sweep.sample import run_sample
 
 ROWS_FILE = "rows.jsonl"
 TABLE_FILE = "table.parquet"

@@ -1,7 +1,7 @@
 """``jem_sweep``: parameter sweeps and Monte Carlo studies of the scenarios, on Dask.
 
 ``jem_sweep run SPEC.yaml --out DIR [--workers N | --address tcp://HOST:8786] [--quiet]``
-expands the spec (:mod:`jem_controller.sweep.spec`) and runs every sample offline on a
+expands the spec (:mod:`jem_bringup.sweep.spec`) and runs every sample offline on a
 local Dask cluster (one worker per core) or the cluster at ``--address``; rows go to
 ``DIR/rows.jsonl`` as they finish and ``DIR/table.parquet`` at the end. A rerun with the
 same spec and DIR runs only the samples not yet in the rows.
@@ -50,8 +50,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from jem_controller.sweep.engine import SAMPLES_FILE, EngineError, sweep
-    from jem_controller.sweep.spec import SpecError, expand, load_spec
+    from jem_bringup.sweep.engine import SAMPLES_FILE, EngineError, sweep
+    from jem_bringup.sweep.spec import SpecError, expand, load_spec
 
     if args.workers is not None and args.workers < 1:
         print(f"jem_sweep: --workers must be at least 1, got {args.workers}", file=sys.stderr)
@@ -95,7 +95,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from jem_controller.sweep.report import ReportError, write_report
+    from jem_bringup.sweep.report import ReportError, write_report
 
     try:
         path = write_report([Path(d) for d in args.dirs], args.out, title=args.title)

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from jem_controller.sweep.sample import MODEL_ERROR_KEYS, N_LINKS
+from jem_bringup.sweep.sample import MODEL_ERROR_KEYS, N_LINKS
 
 SPEC_KEYS = ("name", "description", "scenario", "seed", "samples", "end_time", "bags", "vary")
 DISTRIBUTIONS = ("values", "uniform", "normal", "choice")
@@ -220,9 +220,9 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
 
 
 def _base_values(spec: Spec) -> dict[str, dict[str, Any]]:
+    from jem_bringup.runner.plant_setup import section_values
+    from jem_bringup.runner.scenario import ScenarioError, load_scenario
     from jem_controller.controller_params import resolve_values
-    from jem_controller.runner.plant_setup import section_values
-    from jem_controller.runner.scenario import ScenarioError, load_scenario
     from jem_dynamics_sim.plant_config import PLANT_SPECS
     from jem_msgs_py.params import ParamError
     from jem_msgs_py.topics import PLANT_NODE
@@ -266,7 +266,7 @@ def _applied(axis: Axis, drawn: Any, signs: np.ndarray | None, base: Any) -> Any
 
 
 def expand(spec: Spec, out_dir: str | os.PathLike[str] | None = None) -> list[dict[str, Any]]:
-    """The sample descriptions of ``spec`` (see :mod:`jem_controller.sweep.sample`), ids
+    """The sample descriptions of ``spec`` (see :mod:`jem_bringup.sweep.sample`), ids
     ``00000``, ``00001``, ... in grid-major order; the same spec gives the same list.
 
     ``out_dir``: where the bags go (``out_dir/bags/<id>``) for the samples ``bags`` names.
@@ -274,9 +274,9 @@ def expand(spec: Spec, out_dir: str | os.PathLike[str] | None = None) -> list[di
     Raises:
         SpecError: a sample whose parameters a node would refuse (one line).
     """
+    from jem_bringup.runner.plant_setup import section_values
+    from jem_bringup.sweep.sample import sample_scenario
     from jem_controller.controller_params import build_config, resolve_values
-    from jem_controller.runner.plant_setup import section_values
-    from jem_controller.sweep.sample import sample_scenario
     from jem_dynamics_sim.plant_config import PLANT_SPECS
     from jem_msgs_py.params import ParamError
     from jem_msgs_py.topics import PLANT_NODE

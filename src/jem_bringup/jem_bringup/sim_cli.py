@@ -3,7 +3,7 @@
 ``jem_sim run SCENARIO.yaml --out DIR [--offline] [--plant sim|hil] [--end-time S] [--quiet]``
 
 - default: plant, controller and recorder as three ROS 2 processes with the
-  scenario file (as ``ros2 launch jem_controller jem_sim.launch.py`` would), the
+  scenario file (as ``ros2 launch jem_bringup jem_sim.launch.py`` would), the
   plant in lockstep; the run ends at the plant's ``end_time`` or at the
   controller's divergence exit;
 - ``--offline``: the same plant and controller code in this one process, no ROS
@@ -41,7 +41,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from jem_controller.runner.scenario import ScenarioError, check_end_time, load_scenario
+from jem_bringup.runner.scenario import ScenarioError, check_end_time, load_scenario
 from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main, one_line
 
 EXIT_COMPLETED = 0
@@ -121,10 +121,10 @@ def _clear_previous(bag_dir: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from jem_bringup.runner import summary as sm
+    from jem_bringup.runner.plant_setup import plant_setup
+    from jem_bringup.runner.recording import recorded_topics
     from jem_controller.controller_params import build_config, resolve_values
-    from jem_controller.runner import summary as sm
-    from jem_controller.runner.plant_setup import plant_setup
-    from jem_controller.runner.recording import recorded_topics
     from jem_msgs_py.bag import BagError
     from jem_msgs_py.params import ParamError
 
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         setup = plant_setup(scenario.plant, end_override)
         recorded_topics(scenario.recorder)  # the recorder's section, checked as the node will
         if args.plant == "hil":
-            from jem_controller.runner.hil import check_hil_sections
+            from jem_bringup.runner.hil import check_hil_sections
 
             check_hil_sections(scenario)
     except (ScenarioError, ParamError) as exc:
@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     failure = ""
     shutdown: list[str] = []
     if args.offline:
-        from jem_controller.runner.offline import run_offline
+        from jem_bringup.runner.offline import run_offline
 
         t0 = time.monotonic()
         try:
@@ -174,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
             outcome = "interrupted"
         wall_s = time.monotonic() - t0
     else:
-        from jem_controller.runner.graph import run_graph
+        from jem_bringup.runner.graph import run_graph
 
         graph = run_graph(
             scenario,

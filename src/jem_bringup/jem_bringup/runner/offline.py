@@ -13,7 +13,7 @@ The loop is the lockstep protocol with the wire cut out: for k = 0, 1, ...
 
 So the joint trajectory of an offline run is bitwise the one of a lockstep ROS
 run of the same scenario. The per-step messages are encoded straight from the arrays
-(:class:`jem_controller.runner.step_messages.StepMessages`: the bytes rclpy gives for
+(:class:`jem_bringup.runner.step_messages.StepMessages`: the bytes rclpy gives for
 the nodes' messages, padding aside), the rare ones (mode, diagnostics) by
 :func:`jem_msgs_py.cdr.serialize`, and written with the compiled MCAP backend into the
 same rosbag2 layout, log time = sim time, so the file is in log-time order. As the
@@ -26,7 +26,7 @@ When the measurement is the plant state itself (no sensor noise or quantisation,
 released, both steps compiled: :func:`fused_loop_possible`), steps 1-4 run in C++ in chunks
 of :data:`CHUNK_STEPS` (``jem_core.run_closed_loop``, which also applies the plant node's
 effort check) and each chunk's messages are encoded at once
-(:class:`jem_controller.runner.chunk_messages.ChunkMessages`) and written in the per-step
+(:class:`jem_bringup.runner.chunk_messages.ChunkMessages`) and written in the per-step
 order with the same log times: the same bag, message for message and byte for byte, as the
 per-step loop, which stays the path of every other scenario.
 """
@@ -42,15 +42,15 @@ from typing import Any
 import numpy as np
 from std_msgs.msg import String
 
+from jem_bringup.runner.chunk_messages import ChunkMessages
+from jem_bringup.runner.plant_setup import PlantSetup
+from jem_bringup.runner.recording import declare_topics, recorded_topics, recorded_transforms
+from jem_bringup.runner.scenario import Scenario
+from jem_bringup.runner.step_messages import StepMessages
 from jem_controller.config import ControllerConfig
 from jem_controller.controller_node import diagnostic, mode_name, step_time_s
 from jem_controller.controller_params import resolve_values
 from jem_controller.divergence import Divergence
-from jem_controller.runner.chunk_messages import ChunkMessages
-from jem_controller.runner.plant_setup import PlantSetup
-from jem_controller.runner.recording import declare_topics, recorded_topics, recorded_transforms
-from jem_controller.runner.scenario import Scenario
-from jem_controller.runner.step_messages import StepMessages
 from jem_msgs_py import cdr, topics
 from jem_msgs_py.bag import BagWriter
 from jem_msgs_py.convert import ConversionError
@@ -116,7 +116,7 @@ def run_offline(
     believes other inertias than the plant has); default the scenario's (its ``urdf_path``,
     else the plant's model). ``sink``: instead of a bag, an object with the writer's
     ``add_topic``, ``write``, ``write_many``, ``write_batch`` and ``close`` that receives
-    only the topics a summary reads (:class:`jem_controller.runner.summary.SummarySink`);
+    only the topics a summary reads (:class:`jem_bringup.runner.summary.SummarySink`);
     ``bag_dir`` is then ignored.
     """
     plant, sensors = setup.build()
@@ -129,7 +129,7 @@ def run_offline(
     table = recorded_topics(scenario.recorder)
     transforms = recorded_transforms(scenario.recorder)
     if sink is not None:  # what the summary reads: the other messages are not even encoded
-        from jem_controller.runner.summary import SUMMARY_TOPICS
+        from jem_bringup.runner.summary import SUMMARY_TOPICS
 
         table = {t: spec for t, spec in table.items() if t in SUMMARY_TOPICS}
         transforms = None  # the summary reads no transforms

@@ -40,7 +40,7 @@ class _Group:
 
     Each entry: topic, prototype, slots, the slots' values of a step (``parts``) and the
     names of the same values as columns of a closed-loop record (``columns``,
-    :mod:`jem_controller.runner.chunk_messages`).
+    :mod:`jem_bringup.runner.chunk_messages`).
     """
 
     def __init__(

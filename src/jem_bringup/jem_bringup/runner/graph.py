@@ -1,6 +1,6 @@
 """The scenario as a ROS 2 graph: plant, controller and recorder as separate processes.
 
-What ``ros2 launch jem_controller jem_sim.launch.py`` does on a full install,
+What ``ros2 launch jem_bringup jem_sim.launch.py`` does on a full install,
 done here with plain processes so it runs from the virtual environment too:
 every node gets the scenario file with ``--ros-args --params-file``, plus a few
 ``-p`` overrides that belong to the run rather than to the scenario (lockstep,
@@ -37,9 +37,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from jem_controller.runner import hil
-from jem_controller.runner.procs import ManagedProcess, console_command, wait_any
-from jem_controller.runner.scenario import Scenario
+from jem_bringup.runner import hil
+from jem_bringup.runner.procs import ManagedProcess, console_command, wait_any
+from jem_bringup.runner.scenario import Scenario
 from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
 
 # The controller's exit code at a detected divergence (kept in sync with the node).

@@ -93,7 +93,7 @@ class PlantSetup:
 
     def controller_model(self, controller_section: Mapping[str, Any]) -> Any:
         """The controller's model: its own ``urdf_path``, else the plant's model file."""
-        from jem_dynamics_sim.model import load_model
+        from jem_description.model import load_model
 
         urdf = controller_section.get("urdf_path") or None
         return self.model if urdf == self.config.urdf_path else load_model(urdf)
@@ -105,7 +105,8 @@ def plant_setup(section: Mapping[str, Any], end_time_override: float | None = No
     Raises:
         ParamError: an unknown or invalid plant parameter, or a run without an end.
     """
-    from jem_dynamics_sim.plant_config import PLANT_SPECS, build_config, load_model_parameter
+    from jem_dynamics_sim.plant_config import PLANT_SPECS, build_config
+    from jem_msgs_py.params import load_model_parameter
 
     values = section_values(PLANT_SPECS, section, PLANT_NODE)
     if end_time_override is not None:

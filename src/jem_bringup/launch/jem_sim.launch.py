@@ -1,6 +1,6 @@
 """The scenario graph on a full ROS 2 install: plant, controller and recorder.
 
-    ros2 launch jem_controller jem_sim.launch.py scenario:=params/scenarios/sim4.yaml bag:=bags/sim4
+    ros2 launch jem_bringup jem_sim.launch.py scenario:=params/scenarios/sim4.yaml bag:=bags/sim4
 
 (default scenario: ``sim4_auto.yaml`` installed in the package's share folder).
 
@@ -24,7 +24,7 @@ from launch_ros.actions import Node
 
 def generate_launch_description():
     default_scenario = os.path.join(
-        get_package_share_directory("jem_controller"), "params", "scenarios", "sim4_auto.yaml"
+        get_package_share_directory("jem_bringup"), "params", "scenarios", "sim4_auto.yaml"
     )
     scenario = LaunchConfiguration("scenario")
     bag = LaunchConfiguration("bag")

@@ -48,7 +48,7 @@ class ModelError(ValueError):
 
 def default_urdf_path() -> pathlib.Path:
     """Path of the URDF shipped with the package."""
-    return pathlib.Path(str(resources.files("jem_dynamics_sim") / "urdf" / "jem_rms_sfa.urdf"))
+    return pathlib.Path(str(resources.files("jem_description") / "urdf" / "jem_rms_sfa.urdf"))
 
 
 def _one_line(text: str) -> str:

@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from jem_controller.runner.scenario import Scenario
+from jem_bringup.runner.scenario import Scenario
 
 TARGET_NODE = "jem_hil_target"
 BRIDGE_NODE = "jem_hil_bridge"
@@ -78,7 +78,7 @@ def check_hil_sections(scenario: Scenario) -> None:
     Raises:
         ParamError: an unknown or invalid parameter, named with its node.
     """
-    from jem_controller.runner.plant_setup import section_values
+    from jem_bringup.runner.plant_setup import section_values
     from jem_dynamics_sim.hil_config import (
         BRIDGE_SPECS,
         TARGET_SPECS,

@@ -15,7 +15,7 @@ the table):
   controller uses the nominal model (also when the plant's is perturbed);
 - ``end_time`` (float, optional): replaces the plant's ``end_time`` [s];
 - ``bag`` (str, optional): write the run's bag (and its ``summary.json``) to this folder;
-  without it the run writes no file (:class:`jem_controller.runner.summary.SummarySink`);
+  without it the run writes no file (:class:`jem_bringup.runner.summary.SummarySink`);
 - ``values`` (dict, optional): the sampled values, copied into the row.
 
 The row (:func:`run_sample`) holds every ``summary.json`` field, ``id``, ``outcome``
@@ -93,11 +93,11 @@ def _set_dotted(section: dict[str, Any], name: str, value: Any) -> None:
 
 
 def sample_scenario(sample: Mapping[str, Any]) -> Any:
-    """The sample's :class:`~jem_controller.runner.scenario.Scenario`: the base file with the
+    """The sample's :class:`~jem_bringup.runner.scenario.Scenario`: the base file with the
     sample's plant and controller parameters set."""
     from dataclasses import replace
 
-    from jem_controller.runner.scenario import load_scenario
+    from jem_bringup.runner.scenario import load_scenario
     from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE
 
     base = load_scenario(sample["scenario"])
@@ -143,10 +143,10 @@ def run_sample(sample: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _run(sample: Mapping[str, Any]) -> dict[str, Any]:
+    from jem_bringup.runner import summary as sm
+    from jem_bringup.runner.offline import run_offline
+    from jem_bringup.runner.plant_setup import PlantSetup, plant_setup, section_values
     from jem_controller.controller_params import build_config, resolve_values
-    from jem_controller.runner import summary as sm
-    from jem_controller.runner.offline import run_offline
-    from jem_controller.runner.plant_setup import PlantSetup, plant_setup, section_values
     from jem_dynamics_sim.plant_config import PLANT_SPECS
     from jem_dynamics_sim.plant_config import build_config as plant_config
     from jem_msgs_py.topics import PLANT_NODE

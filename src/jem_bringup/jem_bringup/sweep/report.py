@@ -42,7 +42,7 @@ class ReportError(ValueError):
 
 def load_rows(dirs: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
     """Rows of the sweep folders: their ``table.parquet``, else their ``rows.jsonl``."""
-    from jem_controller.sweep.engine import TABLE_FILE, read_rows, read_table
+    from jem_bringup.sweep.engine import TABLE_FILE, read_rows, read_table
 
     rows: list[dict[str, Any]] = []
     for d in dirs:

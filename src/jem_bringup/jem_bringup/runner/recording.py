@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from jem_controller.runner.plant_setup import section_values
+from jem_bringup.runner.plant_setup import section_values
 from jem_msgs_py import transforms
 from jem_msgs_py.recorder_node import SPECS as RECORDER_SPECS
 from jem_msgs_py.recorder_node import TopicSelector, bag_transforms, contract_topics

@@ -1,6 +1,6 @@
 """The per-step messages of a chunk of closed-loop steps, all K of a type encoded at once.
 
-Why: :class:`jem_controller.runner.step_messages.StepMessages` joins each message from its
+Why: :class:`jem_bringup.runner.step_messages.StepMessages` joins each message from its
 template (~1 us each, ~8 a step); the fused closed loop (``jem_core.run_closed_loop``)
 leaves a chunk's values in one record array (a row per step, ``jem_core.RECORD_LAYOUT``),
 so each message type becomes one ``(K, size)`` uint8 array: the fixed CDR template
