@@ -35,3 +35,25 @@ def test_pipe_gets_a_line_every_tenth(monkeypatch: pytest.MonkeyPatch) -> None:
     text = _drive(monkeypatch, io.StringIO())
     lines = text.splitlines()
     assert lines == [f"  sim {4.0 * i:.3f} / 40.000 s" for i in range(11)]
+
+
+def test_sweep_gets_a_bar_on_a_terminal_and_lines_otherwise(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from jem_bringup.sweep.engine import Progress as SweepProgress
+
+    for stream in (_Terminal(), io.StringIO()):
+        monkeypatch.setattr("sys.stderr", stream)
+        progress = SweepProgress(total=4, done=1)
+        for i in range(3):
+            progress({"id": f"s{i}", "outcome": "completed", "wall_s": 1.0})
+        progress.close()
+        text = stream.getvalue()
+        if isinstance(stream, _Terminal):
+            assert "\r" in text and "4/4" in text and "jem_sweep: [" not in text
+        else:
+            assert [line.split(" | ")[0] for line in text.splitlines()] == [
+                "jem_sweep: [2/4] s0 completed 1.0 s",
+                "jem_sweep: [3/4] s1 completed 1.0 s",
+                "jem_sweep: [4/4] s2 completed 1.0 s",
+            ]

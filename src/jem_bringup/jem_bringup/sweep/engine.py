@@ -183,17 +183,31 @@ def _json_safe(value: Any) -> Any:
 
 
 class Progress:
-    """One line per finished sample on stderr: count, outcome, rate and time left."""
+    """Progress on stderr: a tqdm bar of samples on a terminal; otherwise one line per
+    finished sample (count, outcome, rate and time left), readable in a log."""
 
     def __init__(self, total: int, done: int, enabled: bool = True) -> None:
         self.total, self.done, self.enabled = total, done, enabled
         self.new = 0
         self.t0 = time.monotonic()
+        self.tty = sys.stderr.isatty()
+        self._bar: Any = None
 
     def __call__(self, row: Row) -> None:
         self.done += 1
         self.new += 1
         if not self.enabled:
+            return
+        if self.tty:
+            if self._bar is None:
+                from tqdm import tqdm
+
+                self._bar = tqdm(
+                    total=self.total, initial=self.done - 1, unit="run", desc="jem_sweep",
+                    file=sys.stderr,
+                )  # fmt: skip
+            self._bar.set_postfix_str(f"{row['id']} {row.get('outcome')}", refresh=False)
+            self._bar.update(1)
             return
         elapsed = time.monotonic() - self.t0
         rate = self.new / elapsed if elapsed > 0 else 0.0
@@ -207,6 +221,11 @@ class Progress:
             file=sys.stderr,
             flush=True,
         )
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 def sweep(
@@ -249,7 +268,10 @@ def sweep(
             done[str(row["id"])] = row
             bar(row)
 
-        run_samples(todo, task=task, address=address, workers=workers, on_row=record)
+        try:
+            run_samples(todo, task=task, address=address, workers=workers, on_row=record)
+        finally:
+            bar.close()
     rows = [done[str(s["id"])] for s in samples]
     write_table(rows, out / TABLE_FILE)
     return rows
