@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import random
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -26,6 +27,17 @@ from helpers import NodeProcess, RosPeer, ros_env, script, write_params
 # Fast DDS maps a domain to UDP ports 7400 + 250 * id + ...; ids up to 232 fit.
 _DOMAIN_IDS = range(1, 200)
 _rng = random.SystemRandom()  # not affected by tests that seed `random`
+
+
+@pytest.fixture(autouse=True)
+def _signal_handlers_restored() -> Iterator[None]:
+    """Each test gets the process's SIGINT/SIGTERM handlers back: a node's main called in
+    this process leaves SIGINT ignored at its end (on purpose: its run is over), and a
+    child started later would inherit that and never see Ctrl-C."""
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for sig, handler in saved.items():
+        signal.signal(sig, handler)
 
 
 @pytest.fixture

@@ -354,8 +354,8 @@ def test_a_node_failing_at_shutdown_does_not_undo_a_completed_run(
 ) -> None:
     """The plant completed; the controller then exited 1 when stopped: exit 0, and the
     summary names the controller, its code, the signal and its last log line."""
+    from jem_bringup import sim_cli
     from jem_bringup.runner import graph, offline
-    from jem_controller import sim_cli
     from jem_controller.controller_params import build_config, resolve_values
 
     def fake_graph(scenario, bag_dir, *, end_time_s, **_kw):  # a real bag, a failed stop

@@ -132,7 +132,7 @@ def _file_bytes(base: Path, node: str) -> st.SearchStrategy[bytes]:
 @FEW
 @given(data=_file_bytes(SIM2, "jem_plant"))
 def test_jem_sim_scenario_files(data: bytes, capsys: pytest.CaptureFixture[str]) -> None:
-    from jem_controller import sim_cli
+    from jem_bringup import sim_cli
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "fuzz.yaml"
