@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import os
 import random
 import signal
 import sys
@@ -30,14 +31,22 @@ _rng = random.SystemRandom()  # not affected by tests that seed `random`
 
 
 @pytest.fixture(autouse=True)
-def _signal_handlers_restored() -> Iterator[None]:
-    """Each test gets the process's SIGINT/SIGTERM handlers back: a node's main called in
-    this process leaves SIGINT ignored at its end (on purpose: its run is over), and a
-    child started later would inherit that and never see Ctrl-C."""
+def _process_state_restored() -> Iterator[None]:
+    """Each test gets the process's SIGINT/SIGTERM handlers and environment back.
+
+    A node's main called in this process leaves SIGINT ignored at its end (on purpose:
+    its run is over), and a child started later would inherit that and never see
+    Ctrl-C. A local Dask cluster writes variables into ``os.environ`` itself
+    (``MALLOC_TRIM_THRESHOLD_``, ``OMP_NUM_THREADS``, ...), which every later child
+    would inherit."""
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    environ = dict(os.environ)
     yield
     for sig, handler in saved.items():
         signal.signal(sig, handler)
+    if dict(os.environ) != environ:
+        os.environ.clear()
+        os.environ.update(environ)
 
 
 @pytest.fixture

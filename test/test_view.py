@@ -198,7 +198,7 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
         client.subscribe(wanted)
         time.sleep(0.3)
         received = client.receive_in_background(
-            {topics.TF: 3, JOINT_STATES: 3, topics.TF_STATIC: 1}, 240
+            {topics.TF: 3, JOINT_STATES: 3, topics.TF_STATIC: 1}, 120
         )
         res = run_cli(
             "jem_sim",
