@@ -22,6 +22,7 @@ from jem_msgs_py import status, topics
 from jem_msgs_py.cdr import FixedLayout, pack_stamp
 from jem_msgs_py.convert import make_joint_state, make_pose_stamped, make_status
 from jem_msgs_py.convert import make_vector3_stamped as make_vector3
+from jem_msgs_py.transforms import RateSchedule
 
 # Published with every answer / at pose_rate_hz (relative names, in publishing order).
 ANSWER_TOPICS = (
@@ -43,30 +44,15 @@ def status_values(out: Any) -> np.ndarray:
     return values
 
 
-class PoseSchedule:
+class PoseSchedule(RateSchedule):
     """Which answered states carry the poses and the momentum, at ``rate_hz`` of sim time.
 
     The first state given is due; then the first state at or after each multiple of the
     period since it (integer ns of the stamps, so a lockstep run and the offline runner
     pick the same states, and a controller that skips states still publishes at the
-    rate). ``rate_hz`` 0: every state.
+    rate). ``rate_hz`` 0: every state. The schedule of the bags' ``/tf`` too, so one rule
+    picks the states of both.
     """
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_ns = round(1e9 / rate_hz) if rate_hz > 0.0 else 0
-        self._first_ns: int | None = None
-        self._next_ns = 0  # [ns] since the first state
-
-    def due(self, stamp_ns: int) -> bool:
-        if self.period_ns == 0:
-            return True
-        if self._first_ns is None:
-            self._first_ns = stamp_ns
-        since = stamp_ns - self._first_ns
-        if since < self._next_ns:
-            return False
-        self._next_ns = (since // self.period_ns + 1) * self.period_ns
-        return True
 
 
 def _layouts() -> dict[str, tuple[FixedLayout, Callable[[Any], tuple[Any, ...]], tuple[str, ...]]]:
