@@ -2,9 +2,10 @@
 
 jem_description (the URDF and its loader) is the base; jem_msgs_py (wire, params, bags,
 the transforms drawn from the URDF) sits on it; the plant (jem_dynamics_sim) and the
-controller (jem_controller) use both and the compiled core, and never each other, as ros2_control's controllers never import the hardware; only
-jem_bringup (the scenario runner and the launch file) puts them together. Every import
-statement counts, including those inside functions.
+controller (jem_controller) use both and the compiled core, and never each other, as
+ros2_control's controllers never import the hardware; only jem_bringup (the scenario
+runner and the launch file) puts them together. Every import statement counts, including
+those inside functions.
 """
 
 from __future__ import annotations
