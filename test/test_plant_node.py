@@ -309,3 +309,34 @@ def test_realtime_waits_for_its_state_subscribers(run_node, params_file, ros_pee
     assert stamp_to_ns(ctl.states[0].header.stamp) == stamp_to_ns(second[0].header.stamp) == first
     rc, _ = plant.stop(signal.SIGINT, timeout=1.0)
     assert rc == 0, plant.stderr()
+
+
+@pytest.mark.ros
+def test_a_lockstep_plant_stops_when_its_context_is_shut_down(ros_domain: int) -> None:
+    """Ctrl-C while the lockstep plant waits for its peers ends the run (exit 0), even
+    when ``spin_once`` returns at once on the shut-down context instead of raising:
+    the plant once outlived its stopped peers at 100 % CPU."""
+    import rclpy
+
+    from jem_dynamics_sim import plant_node
+    from jem_msgs_py.params import node_main
+
+    class ReturnsAtOnce:
+        calls = 0
+
+        def spin_once(self, timeout_sec: float | None = None) -> None:
+            ReturnsAtOnce.calls += 1
+            if ReturnsAtOnce.calls > 1000:
+                raise AssertionError("the plant kept spinning on a shut-down context")
+
+    def run(_options, _argv) -> int:
+        node = plant_node.PlantNode()
+        try:
+            rclpy.shutdown()  # what rclpy's SIGINT handler does
+            return node.run_lockstep(ReturnsAtOnce())
+        finally:
+            node.destroy_node()
+
+    argv = ["jem_plant", "--ros-args", "-p", "mode:=lockstep"]
+    assert node_main("jem_plant", plant_node.PLANT_SPECS, "test", run, argv=argv) == 0
+    assert ReturnsAtOnce.calls == 0

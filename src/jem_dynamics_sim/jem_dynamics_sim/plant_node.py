@@ -66,6 +66,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -297,7 +298,7 @@ class PlantNode(Node):
                     )
                     self.finish()
                     return EXIT_FAILURE
-                executor.spin_once(timeout_sec=min(remaining, 0.1))
+                self._spin_once(executor, min(remaining, 0.1))
             self._tau = self._answer
             self._count("efforts_applied")
             if end_step and self._k >= end_step:
@@ -338,7 +339,17 @@ class PlantNode(Node):
                         "matched; is its QoS reliable (see docs/interfaces.md)?"
                     )
                     hinted = True
-            executor.spin_once(timeout_sec=0.05)
+            self._spin_once(executor, 0.05)
+
+    def _spin_once(self, executor: Any, timeout_s: float) -> None:
+        """One executor wake-up; a shut-down context (Ctrl-C) ends the run here.
+
+        After the context is shut down, ``spin_once`` may return at once without an
+        exception: a loop waiting for a peer that has also stopped would then spin at
+        100 % CPU until its own timeout (seen once: the plant outlived its peers)."""
+        if not self.context.ok():
+            raise ExternalShutdownException
+        executor.spin_once(timeout_sec=timeout_s)
 
     def _all_known_readers_matched(self) -> bool:
         """Every subscriber of our state topics that the graph shows is matched by DDS.
