@@ -397,3 +397,23 @@ def test_ctrl_c_is_a_flag_that_the_run_loop_polls(tmp_path: Path, ros_domain: in
     assert len(finished) == 1  # the callback ran to its end, then the loop stopped the run
     assert signal.getsignal(signal.SIGINT) is before
     assert all(code is not None for code in result.exit_codes.values())
+
+
+@pytest.mark.parametrize(("asked", "expected"), [(None, 2), (1, 2), (3, 3)])
+def test_the_plant_waits_for_at_least_the_runs_own_readers(
+    tmp_path: Path, asked: int | None, expected: int
+) -> None:
+    """The runner's reader counts are minimums: a scenario may add a viewer, never drop
+    the controller or the recorder."""
+    from jem_bringup.runner.graph import node_argv
+
+    text = (PARAMS_DIR / "scenarios" / "sim2.yaml").read_text(encoding="utf-8")
+    if asked is None:
+        text = text.replace("    lockstep_min_subscribers: 2", "")
+    else:
+        text = text.replace("lockstep_min_subscribers: 2", f"lockstep_min_subscribers: {asked}")
+    path = tmp_path / "scenario.yaml"
+    path.write_text(text, encoding="utf-8")
+    argv = node_argv(topics.PLANT_NODE, load_scenario(path), tmp_path / "bag", None)
+    given = [a for a in argv if a.startswith("lockstep_min_subscribers:=")]
+    assert given == [f"lockstep_min_subscribers:={expected}"]

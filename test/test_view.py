@@ -200,10 +200,19 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
         received = client.receive_in_background(
             {topics.TF: 3, JOINT_STATES: 3, topics.TF_STATIC: 1}, 120
         )
+        # The plant counts the viewer among the readers it waits for: a 1 s run can be
+        # over before DDS discovery has matched a reader the plant does not wait for.
+        scenario = tmp_path / "sim2_viewed.yaml"
+        scenario.write_text(
+            (PARAMS_DIR / "scenarios" / "sim2.yaml")
+            .read_text(encoding="utf-8")
+            .replace("lockstep_min_subscribers: 2", "lockstep_min_subscribers: 3"),
+            encoding="utf-8",
+        )
         res = run_cli(
             "jem_sim",
             "run",
-            str(PARAMS_DIR / "scenarios" / "sim2.yaml"),
+            str(scenario),
             "--out",
             str(tmp_path / "run"),
             "--end-time",
@@ -213,7 +222,11 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
             timeout=240,
         )
         assert res.returncode == 0, res.stderr
-        got = received()
+        try:
+            got = received()
+        except AssertionError as exc:
+            view.stop()
+            raise AssertionError(f"{exc}; jem_view: {view.stderr()}") from None
     finally:
         client.close()
     assert view.stop()[0] == 0

@@ -150,6 +150,11 @@ class LiveView:
                 self._log(wire.TF, msg, state[0])
         self.tick()
 
+    def summary(self) -> str:
+        """What was served, per topic, as one line (printed at stop)."""
+        counts = ", ".join(f"{n} {c}" for n, c in sorted(self.served.items()) if c)
+        return f"served {counts or 'nothing'}"
+
     def tick(self) -> None:
         """Serve the latched messages again when due (also called when idle)."""
         now = self._clock()
@@ -212,6 +217,7 @@ def run(_options: argparse.Namespace | None, _argv: list[str]) -> int:
     finally:
         server.stop()
         node.destroy_node()
+        print(f"jem_view: {view.summary()}", file=sys.stderr, flush=True)
     return 0
 
 

@@ -45,12 +45,15 @@ from jem_msgs_py.topics import CONTROLLER_NODE, PLANT_NODE, RECORDER_NODE
 # The controller's exit code at a detected divergence (kept in sync with the node).
 EXIT_DIVERGED = 3
 
-# Parameters the runner sets on the command line (they belong to the run).
+# Parameters the runner sets on the command line (they belong to the run). The two
+# counts are minimums: a scenario may ask the plant to wait for more readers (a
+# jem_view started beforehand, so that a short run is seen from its first state).
 PLANT_OVERRIDES = {
     "mode": "lockstep",
     "lockstep_min_subscribers": 2,  # the controller and the recorder
     "lockstep_min_clock_subscribers": 1,  # the recorder
 }
+PLANT_MINIMUMS = ("lockstep_min_subscribers", "lockstep_min_clock_subscribers")
 # The recorder must match the controller's outputs before the first state is answered.
 CONTROLLER_OVERRIDES = {"wait_for_subscribers": 1}
 PLANT_END_TIME = "end_time"
@@ -127,6 +130,10 @@ def node_argv(
         overrides[PLANT_END_TIME] = end_time
     if node == PLANT_NODE:
         overrides.update(PLANT_OVERRIDES)
+        for name in PLANT_MINIMUMS:
+            asked = scenario.plant.get(name)
+            if isinstance(asked, int) and not isinstance(asked, bool):
+                overrides[name] = max(int(overrides[name]), asked)  # type: ignore[call-overload]
         if end_time is not None:
             overrides[PLANT_END_TIME] = end_time
     elif node == CONTROLLER_NODE:
