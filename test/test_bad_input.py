@@ -119,6 +119,10 @@ def test_config_files_that_are_not_utf8_give_one_line(tmp_path: Path) -> None:
     assert "params file" in one_line(done) and "not UTF-8" in done.stderr
     with pytest.raises(UserError, match="no such file"):
         read_text(tmp_path / "none.yaml", "params file")
+    spec = _latin1(tmp_path / "spec.yaml", PARAMS_DIR / "sweeps" / "demo.yaml")
+    done = run_cli("jem_sweep", "run", str(spec), "--out", str(tmp_path / "sweep"))
+    assert done.returncode == 2, done.stderr
+    assert "sweep spec" in one_line(done) and "not UTF-8" in done.stderr
 
 
 def _scenario_with(tmp_path: Path, edit, name: str = "edited") -> Path:

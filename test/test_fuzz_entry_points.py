@@ -144,6 +144,37 @@ def test_jem_sim_scenario_files(data: bytes, capsys: pytest.CaptureFixture[str])
         assert_clean(rc, err, "jem_sim", (0, 2, 3))
 
 
+# -- sweep specs (jem_sweep) ---------------------------------------------------------------------
+
+DEMO_SPEC = PARAMS_DIR / "sweeps" / "demo.yaml"
+
+
+@FEW
+@given(
+    data=st.one_of(
+        st.lists(_edit, min_size=1, max_size=4).map(lambda e: mutate(DEMO_SPEC.read_bytes(), e)),
+        st.binary(max_size=64),
+    )
+)
+def test_jem_sweep_specs(data: bytes) -> None:
+    """What ``jem_sweep run`` does with the file before the engine starts: a spec that
+    loads expands to samples; anything else is one ``SpecError`` line (exit 2)."""
+    from jem_bringup.sweep.spec import SpecError, expand, load_spec
+
+    with tempfile.TemporaryDirectory() as tmp:
+        # The spec names its scenario relative to itself (../scenarios/sim2.yaml).
+        (Path(tmp) / "scenarios").symlink_to(PARAMS_DIR / "scenarios")
+        (Path(tmp) / "sweeps").mkdir()
+        path = Path(tmp) / "sweeps" / "fuzz.yaml"
+        path.write_bytes(data)
+        try:
+            samples = expand(load_spec(path), Path(tmp) / "out")
+        except SpecError as exc:
+            assert len(str(exc).splitlines()) == 1, str(exc)
+        else:
+            assert isinstance(samples, list)
+
+
 @settings(max_examples=3, deadline=None)
 @given(edits=st.lists(_edit, min_size=1, max_size=3))
 def test_jem_sim_graph_refuses_in_one_line_and_leaves_no_process(edits) -> None:

@@ -11,7 +11,7 @@ against the size of each varied error, deflection and error distributions, the s
 in parameter space coloured by outcome, and ``report.md`` (the tables).
 
 Exit codes: 0 done (whatever the samples' outcomes), 2 a bad spec or argument, 1 the
-engine could not run.
+engine could not run; every failure is one line (:mod:`jem_msgs_py.cli_errors`).
 """
 
 from __future__ import annotations
@@ -22,11 +22,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main
+
 EXIT_OK, EXIT_ENGINE, EXIT_USAGE = 0, 1, 2
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="jem_sweep",
         description="Sweeps and Monte Carlo studies of JEM-RMS/SFA scenarios on a Dask cluster.",
     )
@@ -51,26 +53,19 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args: argparse.Namespace) -> int:
     from jem_bringup.sweep.engine import SAMPLES_FILE, EngineError, sweep
-    from jem_bringup.sweep.spec import SpecError, expand, load_spec
+    from jem_bringup.sweep.spec import expand, load_spec
 
     if args.workers is not None and args.workers < 1:
         print(f"jem_sweep: --workers must be at least 1, got {args.workers}", file=sys.stderr)
         return EXIT_USAGE
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        print(f"jem_sweep: --out {out} exists and is not a folder", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        spec = load_spec(args.spec)
-        samples = expand(spec, out)
-    except SpecError as exc:
-        print(f"jem_sweep: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    out = check_output_dir(args.out, "--out")
+    spec = load_spec(args.spec)  # SpecError: one line, exit 2
+    samples = expand(spec, out)
     previous = out / SAMPLES_FILE
     if previous.is_file():  # resuming: only the same sweep may continue in a folder
         try:
-            before = json.loads(previous.read_text())
-        except json.JSONDecodeError:
+            before = json.loads(previous.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError):
             before = None
         if before != json.loads(json.dumps(samples)):
             print(
@@ -97,20 +92,24 @@ def _run(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from jem_bringup.sweep.report import ReportError, write_report
 
+    if args.out is not None:
+        check_output_dir(args.out, "--out")
     try:
         path = write_report([Path(d) for d in args.dirs], args.out, title=args.title)
     except ReportError as exc:
-        print(f"jem_sweep: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        raise UserError(str(exc)) from None
     print(f"jem_sweep: report in {path}")
     return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    if args.command == "run":
-        return _run(args)
-    return _report(args)
+    def body() -> int:
+        args = _parser().parse_args(argv)
+        if args.command == "run":
+            return _run(args)
+        return _report(args)
+
+    return cli_main("jem_sweep", body)
 
 
 if __name__ == "__main__":

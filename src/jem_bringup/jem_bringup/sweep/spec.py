@@ -46,6 +46,7 @@ import numpy as np
 import yaml
 
 from jem_bringup.sweep.sample import MODEL_ERROR_KEYS, N_LINKS
+from jem_msgs_py.cli_errors import UserError, read_text
 
 SPEC_KEYS = ("name", "description", "scenario", "seed", "samples", "end_time", "bags", "vary")
 DISTRIBUTIONS = ("values", "uniform", "normal", "choice")
@@ -53,7 +54,7 @@ MODIFIERS = ("per_element", "sign", "relative", "offset")
 MODEL_TARGETS = ("plant_model", "controller_model")
 
 
-class SpecError(ValueError):
+class SpecError(UserError, ValueError):
     """A sweep spec that cannot run; the message is one line naming the problem."""
 
 
@@ -168,10 +169,14 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
         SpecError: one line naming the file and the problem.
     """
     p = Path(path)
-    if not p.is_file():
+    if not p.is_file() and not p.is_dir():
         raise SpecError(f"sweep spec not found: {p}")
     try:
-        data = yaml.safe_load(p.read_text())
+        text = read_text(p, "sweep spec")  # a folder, unreadable, not UTF-8
+    except UserError as exc:
+        raise SpecError(str(exc)) from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
