@@ -1,12 +1,16 @@
 """Every node starts from its shipped params file and stops cleanly on SIGINT within 1 s.
 
-jem_plant's own case is in test_params.py and the HIL nodes' in test_hil_*.py; these are
-the controller and the bag nodes.
+jem_plant's own start-up case is in test_params.py and the HIL nodes' in test_hil_*.py;
+these are the controller, the bag nodes, and the nodes that log after the signal. A
+clean stop includes the node's last log lines: nothing like rcl's "Failed to publish
+log message to rosout: publisher's context is invalid" (what a node printed when
+rclpy's handler shut its context down before the node's summary was logged).
 """
 
 from __future__ import annotations
 
 import signal
+import socket
 from pathlib import Path
 
 import pytest
@@ -20,6 +24,7 @@ def _stops_on_sigint(node) -> None:
     rc, _ = node.stop(signal.SIGINT, timeout=1.0)  # raises if not gone within 1 s
     assert rc == 0, node.stderr()
     assert "Traceback" not in node.stderr()
+    assert "Failed to publish log message" not in node.stderr(), node.stderr()
 
 
 def test_controller_starts_from_its_params_and_stops_on_sigint(run_node) -> None:
@@ -57,4 +62,20 @@ def test_replay_starts_from_its_params_and_stops_on_sigint(run_node, tmp_path: P
         "loop:=true",
     )
     assert node.wait_for_output("replaying", timeout=20), node.stderr()
+    _stops_on_sigint(node)
+
+
+def test_hil_target_logs_its_summary_after_sigint(run_node) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    node = run_node("jem_hil_target", "--ros-args", "-p", f"port:={port}")
+    assert node.wait_for_output("realtime target", timeout=20), node.stderr()
+    _stops_on_sigint(node)
+    assert "states sent" in node.stderr()  # the summary, logged after the signal
+
+
+def test_realtime_plant_stops_on_sigint(run_node) -> None:
+    node = run_node("jem_plant", "--ros-args", "-p", "mode:=realtime")
+    assert node.wait_for_output("mode realtime", timeout=20), node.stderr()
     _stops_on_sigint(node)

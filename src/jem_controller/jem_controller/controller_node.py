@@ -67,7 +67,7 @@ from std_msgs.msg import Float64MultiArray, String
 from jem_controller.answer_wire import AnswerEncoder
 from jem_controller.controller import Controller
 from jem_controller.controller_params import SPECS, build_config
-from jem_msgs_py import qos, status, topics
+from jem_msgs_py import qos, status, stop, topics
 from jem_msgs_py.convert import (
     ConversionError,
     fill_joint_state,
@@ -456,7 +456,7 @@ class ControllerNode:
         now = time.monotonic()
         next_stale, next_health = now + self.stale_period_s, now + HEALTH_PERIOD_S
         try:
-            while self.node.context.ok() and self.exit_code is None:
+            while stop.running(self.node.context) and self.exit_code is None:
                 self.poll()
                 now = time.monotonic()
                 if now >= next_stale:

@@ -354,8 +354,8 @@ class BridgeNode(Node):
             "commands stopped"
         )
 
-    def receive_loop(self, stop: threading.Event) -> None:
-        while not stop.is_set():
+    def receive_loop(self, rx_stop: threading.Event) -> None:
+        while not rx_stop.is_set():
             try:
                 data, sender = self.sock.recvfrom(2048)
             except TimeoutError:
@@ -434,12 +434,12 @@ class BridgeNode(Node):
         return True
 
     def run(self, executor: Any) -> int:
-        stop = threading.Event()
+        rx_stop = threading.Event()
         failure: list[BaseException] = []
 
         def loop() -> None:
             try:
-                self.receive_loop(stop)
+                self.receive_loop(rx_stop)
             except BaseException as exc:  # reported by the main thread
                 failure.append(exc)
                 self._done.set()
@@ -448,14 +448,16 @@ class BridgeNode(Node):
         thread.start()
         try:
             while not self._peers_ready() and not self._done.is_set():
+                stop.raise_if_stopped(self.context)
                 executor.spin_once(timeout_sec=0.05)
             with self._lock:
                 self._ready = True
             self.get_logger().info("peers matched: relaying target states")
             while not self._done.is_set():
+                stop.raise_if_stopped(self.context)
                 executor.spin_once(timeout_sec=0.05)
         finally:
-            stop.set()
+            rx_stop.set()
             thread.join(timeout=1.0)
         if failure:
             raise failure[0]

@@ -53,6 +53,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from jem_msgs_py import stop
 from jem_msgs_py.params import (
     EXIT_OK,
     ParamError,
@@ -327,7 +328,6 @@ class Target:
 
 def run(options: argparse.Namespace | None, argv: list[str]) -> int:
     """Body of ``jem_hil_target`` under :func:`jem_msgs_py.params.node_main`."""
-    import rclpy
     from rclpy.node import Node
 
     node = Node(NAME)
@@ -348,8 +348,8 @@ def run(options: argparse.Namespace | None, argv: list[str]) -> int:
 
         target = Target(cfg, model, log)
         try:
-            # SIGINT/SIGTERM shut the context down (node_main's rclpy handlers).
-            code = target.run(lambda: rclpy.ok(context=node.context))
+            # SIGINT/SIGTERM: the stop flag of node_main's handlers.
+            code = target.run(lambda: stop.running(node.context))
         finally:
             target.sock.close()
             logger.info(target.summary())

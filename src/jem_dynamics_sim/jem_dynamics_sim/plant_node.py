@@ -66,12 +66,11 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from jem_msgs_py import diagnostics, qos, topics
+from jem_msgs_py import diagnostics, qos, stop, topics
 from jem_msgs_py.cdr import FixedLayout, pack_stamp
 from jem_msgs_py.convert import (
     ConversionError,
@@ -344,11 +343,10 @@ class PlantNode(Node):
     def _spin_once(self, executor: Any, timeout_s: float) -> None:
         """One executor wake-up; a shut-down context (Ctrl-C) ends the run here.
 
-        After the context is shut down, ``spin_once`` may return at once without an
-        exception: a loop waiting for a peer that has also stopped would then spin at
-        100 % CPU until its own timeout (seen once: the plant outlived its peers)."""
-        if not self.context.ok():
-            raise ExternalShutdownException
+        Checked here, not left to the executor: after a context shutdown ``spin_once``
+        may return at once without an exception, and a loop waiting for a peer that had
+        also stopped then spun at 100 % CPU (seen once: the plant outlived its peers)."""
+        stop.raise_if_stopped(self.context)
         executor.spin_once(timeout_sec=timeout_s)
 
     def _all_known_readers_matched(self) -> bool:
@@ -386,7 +384,7 @@ class PlantNode(Node):
         if need == 0:
             return True
         self.get_logger().info(f"realtime: waiting for {need} subscriber(s) of the states")
-        while self.context.ok():
+        while stop.running(self.context):
             if (
                 self._joint_pub.get_subscription_count() >= need
                 and self._motor_pub.get_subscription_count() >= need
@@ -410,7 +408,7 @@ class PlantNode(Node):
         deadline = time.monotonic_ns()
         next_diag = deadline + diag_period
         clock = self.get_clock()
-        while self.context.ok():
+        while stop.running(self.context):
             now = time.monotonic_ns()
             if now < deadline:
                 time.sleep((deadline - now) * 1e-9)

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from jem_msgs_py import stop
 from jem_msgs_py.cli_errors import (
     ArgumentParser,
     UserError,
@@ -596,9 +597,10 @@ def node_main(
        section applies to the node in any namespace (see
        :func:`_node_relative_copies`); ``namespace`` is the node's default
        namespace (``-r __ns:=...`` overrides it).
-    3. ``rclpy.init(args=argv)`` with rclpy's signal handlers (SIGINT and
-       SIGTERM shut the context down; ``spin`` then raises
-       ``ExternalShutdownException``).
+    3. ``rclpy.init(args=argv)`` without rclpy's signal handlers: SIGINT and
+       SIGTERM set the flag of :mod:`jem_msgs_py.stop`, which the node's loops
+       poll (``stop.running(context)``); the context is shut down after ``run``
+       returns, so the node's last log lines still reach ``/rosout``.
     4. ``run(options, argv)``: ``options`` is the ``argparse.Namespace`` of the
        arguments before ``--ros-args`` (``None`` when ``add_arguments`` is not
        given and there are none), ``argv`` the full argument list given to
@@ -646,15 +648,18 @@ def node_main(
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     with tempfile.TemporaryDirectory(prefix=f"{node_name}_params_") as tmpdir:
         ros_args = _node_relative_copies(args, files, name, tmpdir)
         try:
-            rclpy.init(args=ros_args)
+            # Our handlers, not rclpy's: the context stays up until the node is done.
+            rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
         except Exception as exc:  # rcl rejected the ROS arguments
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             print(f"{prog}: bad --ros-args: {first}", file=sys.stderr)
             return EXIT_USAGE
+        stop.install()
         try:
             return int(run(options, ros_args))
         except UserError as exc:
@@ -677,17 +682,16 @@ def node_main(
 def _teardown(rclpy: Any) -> None:
     """Shut rclpy down with SIGINT ignored, whatever KeyboardInterrupt is still pending.
 
-    rclpy's SIGINT handler shuts the context down and then calls Python's, whose
-    KeyboardInterrupt is raised at the next bytecode the main thread runs: often
-    after ``run`` returned, in this teardown. Raised there it escaped as a traceback
-    and the process died of SIGINT (exit -2), so a node stopped by ``jem_sim`` after
-    a completed run looked failed. The run is over: every further SIGINT is moot.
+    A second signal raises KeyboardInterrupt (:mod:`jem_msgs_py.stop`) at the next
+    bytecode the main thread runs, possibly after ``run`` returned, in this teardown.
+    Raised there it escaped as a traceback and the process died of SIGINT (exit -2),
+    so a node stopped by ``jem_sim`` after a completed run looked failed. The run is
+    over: every further SIGINT is moot.
     """
     for _ in range(100):  # each pass can only be interrupted by one more signal
         try:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             rclpy.try_shutdown()
-            # try_shutdown restored the handler rclpy found at init (Python's).
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             return
         except KeyboardInterrupt:

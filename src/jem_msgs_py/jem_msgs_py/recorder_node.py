@@ -34,9 +34,7 @@ closed so far readable (``jem_bag reindex`` restores the rest).
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from datetime import datetime, timezone
@@ -46,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from jem_msgs_py import qos as wire_qos
+from jem_msgs_py import stop
 from jem_msgs_py import topics as wire
 from jem_msgs_py import transforms as tf
 from jem_msgs_py.bag import metadata as md
@@ -470,18 +469,11 @@ def run(_options: argparse.Namespace | None, _argv: list[str]) -> int:
     node = rclpy.create_node(wire.RECORDER_NODE)
     params = declare_parameters(node, SPECS)
     recorder = Recorder(node, params)
-    # Our own SIGINT/SIGTERM handling instead of rclpy's (which shuts the context down at
-    # once): stop polling, then take what DDS has delivered but nobody has taken yet.
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: Any) -> None:
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
+    # At SIGINT/SIGTERM (node_main's stop flag; the context stays up): stop polling,
+    # then take what DDS has delivered but nobody has taken yet.
     try:
         next_discovery = time.monotonic() + recorder.discovery_period_s
-        while not stop.is_set() and rclpy.ok():
+        while stop.running():
             if not recorder.poll():
                 time.sleep(POLL_S)
             if time.monotonic() >= next_discovery:

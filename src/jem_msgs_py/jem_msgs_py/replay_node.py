@@ -24,6 +24,7 @@ import time
 from collections.abc import Iterator, Sequence
 from typing import Any
 
+from jem_msgs_py import stop
 from jem_msgs_py import topics as wire
 from jem_msgs_py.bag import metadata as md
 from jem_msgs_py.bag import schemas
@@ -230,13 +231,13 @@ def run(options: argparse.Namespace | None, _argv: list[str]) -> int:
             raise BagError(f"{reader.mcap_path}: corrupt bag ({problem}); nothing played")
         with reader:
             player = Player(node, reader, params)
-            player.wait_for_subscribers(params["wait_for_subscribers_s"], rclpy.ok)
+            player.wait_for_subscribers(params["wait_for_subscribers_s"], stop.running)
             node.get_logger().info(
                 f"replaying {len(player.topics)} topics of {reader.mcap_path} "
                 f"at rate {player.rate:g}"
             )
-            while rclpy.ok():
-                if not player.play_once(rclpy.ok) or not params["loop"]:
+            while stop.running():
+                if not player.play_once(stop.running) or not params["loop"]:
                     break
             player.wait_for_acks(ACK_TIMEOUT_S)
     except BagError as exc:  # 2: no bag at that path; 1: damaged or unreadable

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from jem_msgs_py import qos as wire_qos
+from jem_msgs_py import stop
 from jem_msgs_py import topics as wire
 from jem_msgs_py import transforms as tf
 from jem_msgs_py.bag import schemas
@@ -203,7 +204,7 @@ def run(_options: argparse.Namespace | None, _argv: list[str]) -> int:
         flush=True,
     )
     try:
-        while rclpy.ok():
+        while stop.running():
             took = 0
             for name, sub in subs.items():
                 for data, _info in take_pending(sub, 256):
