@@ -58,7 +58,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from jem_msgs_py import diagnostics, qos, topics
+from jem_msgs_py import diagnostics, qos, stop, topics
 from jem_msgs_py.convert import (
     ConversionError,
     effort_array,
