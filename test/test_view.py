@@ -300,7 +300,9 @@ def test_jem_view_serves_a_replay(tmp_path: Path, ros_domain: int, run_node) -> 
         client.advertised({topics.TF, JOINT_STATES})
         client.subscribe([topics.TF, JOINT_STATES])
         time.sleep(0.3)
-        replay = run_node("jem_replay", str(bag))
+        # Give discovery time to match the view before a 0.5 s bag is played (the view
+        # does not read every replayed topic, so the wait is the full 3 s).
+        replay = run_node("jem_replay", str(bag), "--ros-args", "-p", "wait_for_subscribers_s:=3.0")
         got = client.receive({topics.TF: 3, JOINT_STATES: 3}, 30)
         assert replay.wait(timeout=60) == 0, replay.stderr()
     finally:

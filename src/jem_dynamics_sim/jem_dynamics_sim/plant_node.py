@@ -127,6 +127,11 @@ class _Effort:
     rx_ns: int  # monotonic receive time
 
 
+# [s] Wait for reliable readers' acknowledgements at the end of a run / after Ctrl-C.
+ACK_WAIT_S = 5.0
+ACK_WAIT_STOPPED_S = 0.5
+
+
 class PlantNode(Node):
     """The plant node; ``run()`` runs the mode's loop and returns the exit code."""
 
@@ -269,14 +274,17 @@ class PlantNode(Node):
         self._diag_pub.publish(diagnostics.diagnostic_array(stamp, [status]))
 
     def finish(self) -> None:
-        """Last diagnostics, then wait (up to 5 s) until every reliable reader has
-        acknowledged what was published, so the recorder gets the final states (a
-        recorder on a busy host can be a second or more behind)."""
+        """Last diagnostics, then wait until every reliable reader has acknowledged what
+        was published, so the recorder gets the final states: up to 5 s at the end of a
+        run (a recorder on a busy host can be a second or more behind), 0.5 s in all
+        after Ctrl-C (a reader that died unacknowledged must not hold the stop)."""
         self.publish_diagnostics()
-        limit = Duration(seconds=5.0)
+        budget_s = ACK_WAIT_STOPPED_S if stop.requested() else ACK_WAIT_S
+        deadline = time.monotonic() + budget_s
         for pub in (self._joint_pub, self._motor_pub, self._clock_pub, self._diag_pub):
-            if pub is not None:
-                pub.wait_for_all_acked(limit)
+            left = deadline - time.monotonic()
+            if pub is not None and left > 0:
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
     # -- lockstep --------------------------------------------------------------
     def run_lockstep(self, executor: Any) -> int:
