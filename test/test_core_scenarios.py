@@ -1,5 +1,6 @@
-"""The compiled core against the reference on the five scenarios, 40 s each (``slow``), and
-on two runs with the restricted null-space forms (they diverge within 0.2 s; not slow).
+"""The compiled core against the reference on the five scenarios, 40 s each (``slow``; two
+at a time in worker processes), and on two runs with the restricted null-space forms (they
+diverge within 0.2 s; not slow).
 
 For each scenario file, three loops without ROS or bag, as the offline runner steps:
 
@@ -77,16 +78,14 @@ def closed_loop(setup: Any, config: Any, backend: str, shadow: Any = None) -> di
     }
 
 
-@pytest.mark.parametrize(
-    "name,null_space",
-    [
-        *[pytest.param(name, None, marks=pytest.mark.slow, id=name) for name in SCENARIOS],
-        # The restricted forms diverge within 0.2 s: short runs, not slow.
-        pytest.param("sim2_restricted", None, id="sim2_restricted"),
-        pytest.param("sim3", "restricted_printed", id="sim3-restricted_printed"),
-    ],
-)
-def test_compiled_core_reproduces_the_reference_run(name: str, null_space: str | None) -> None:
+def agreement(name: str, null_space: str | None) -> dict[str, Any]:
+    """Step the three loops of the module docstring on one scenario; what the test checks.
+
+    Returns the first step where the compiled controller's mode, switch or divergence
+    differs from the reference (None if never), the largest per-step relative difference
+    per output, both runs' divergence steps, events and lengths, and the trajectory's
+    largest relative differences in q and v. Plain data: it runs in a worker process.
+    """
     scenario = load_scenario(PARAMS_DIR / "scenarios" / f"{name}.yaml")
     setup = plant_setup(scenario.plant)
     config = build_config(resolve_values(scenario.controller))
@@ -94,6 +93,7 @@ def test_compiled_core_reproduces_the_reference_run(name: str, null_space: str |
         config = dataclasses.replace(config, null_space=null_space)
     shadow: dict[str, Any] = {
         "ctrl": None,
+        "mismatch": None,  # first (t, reference, compiled) of mode/switch/divergence
         "diff": dict.fromkeys(FIELDS, 0.0),  # largest |compiled - reference| per field
         "scale": dict.fromkeys(FIELDS, 0.0),  # largest |reference| per field
         "steps": 0,
@@ -103,11 +103,10 @@ def test_compiled_core_reproduces_the_reference_run(name: str, null_space: str |
         if shadow["ctrl"] is None:
             shadow["ctrl"] = Controller(setup.model, dataclasses.replace(config), q)
         out = shadow["ctrl"].step(t, q, v)
-        assert (out.mode, out.switched, out.diverged) == (
-            ref_out.mode,
-            ref_out.switched,
-            ref_out.diverged,
-        ), f"t = {t:.3f} s"
+        got = (out.mode, out.switched, out.diverged)
+        want = (ref_out.mode, ref_out.switched, ref_out.diverged)
+        if got != want and shadow["mismatch"] is None:
+            shadow["mismatch"] = (t, want, got)
         for f in FIELDS:
             a, b = getattr(ref_out, f), getattr(out, f)
             shadow["diff"][f] = max(shadow["diff"][f], float(np.linalg.norm(a - b)))
@@ -115,21 +114,73 @@ def test_compiled_core_reproduces_the_reference_run(name: str, null_space: str |
         shadow["steps"] += 1
 
     ref = closed_loop(setup, config, "reference", shadow=compare)
-    worst = {f: shadow["diff"][f] / shadow["scale"][f] for f in FIELDS}
-    assert max(worst.values()) <= STEP_REL, f"per-step relative differences {worst}"
-
     fast = closed_loop(setup, config, "compiled")
-    assert fast["diverged_at"] == ref["diverged_at"]
-    assert fast["events"] == ref["events"]
-    assert len(fast["q"]) == len(ref["q"]) == shadow["steps"]
+    traj = {}
+    for key in ("q", "v"):
+        n = min(len(ref[key]), len(fast[key]))
+        diff = float(np.max(np.linalg.norm(ref[key][:n] - fast[key][:n], axis=1)))
+        traj[key] = diff / float(np.max(np.linalg.norm(ref[key], axis=1)))
+    return {
+        "null_space": config.null_space,
+        "mismatch": shadow["mismatch"],
+        "step_rel": {f: shadow["diff"][f] / shadow["scale"][f] for f in FIELDS},
+        "steps": shadow["steps"],
+        "ref": {k: ref[k] for k in ("diverged_at", "events")} | {"n": len(ref["q"])},
+        "fast": {k: fast[k] for k in ("diverged_at", "events")} | {"n": len(fast["q"])},
+        "traj_rel": traj,
+    }
+
+
+@pytest.fixture(scope="module")
+def long_runs(request: pytest.FixtureRequest) -> dict[str, Any]:
+    """The 40 s scenarios selected in this session, computed two at a time in worker
+    processes (the reference loop is Python, ~1 ms a step: most of this file's time)."""
+    import concurrent.futures
+    import multiprocessing
+
+    wanted = sorted(
+        {
+            item.callspec.params["name"]
+            for item in request.session.items
+            if item.originalname == "test_compiled_core_reproduces_the_reference_run"
+            and item.callspec.params["name"] in SCENARIOS
+            and item.callspec.params["null_space"] is None
+        }
+    )
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding rclpy/DDS
+    with concurrent.futures.ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
+        futures = {name: pool.submit(agreement, name, None) for name in wanted}
+        return {name: f.result() for name, f in futures.items()}
+
+
+@pytest.mark.parametrize(
+    "name,null_space",
+    [
+        *[pytest.param(name, None, marks=pytest.mark.slow, id=name) for name in SCENARIOS],
+        # The restricted forms diverge within 0.2 s: short runs, not slow.
+        pytest.param("sim2_restricted", None, id="sim2_restricted"),
+        pytest.param("sim3", "restricted_printed", id="sim3-restricted_printed"),
+    ],
+)
+def test_compiled_core_reproduces_the_reference_run(
+    name: str, null_space: str | None, request: pytest.FixtureRequest
+) -> None:
+    if name in SCENARIOS and null_space is None:
+        got = request.getfixturevalue("long_runs")[name]
+    else:
+        got = agreement(name, null_space)
+    assert got["mismatch"] is None, f"mode/switch/divergence (t, reference, compiled): {got}"
+    worst = got["step_rel"]
+    assert max(worst.values()) <= STEP_REL, f"per-step relative differences {worst}"
+    assert got["fast"]["diverged_at"] == got["ref"]["diverged_at"]
+    assert got["fast"]["events"] == got["ref"]["events"]
+    assert got["fast"]["n"] == got["ref"]["n"] == got["steps"]
     # Relative to the scale of the run, as per step (v starts at zero). A restricted run is
     # an unstable loop up to its divergence, which amplifies the per-step round-off (1.0e-9
     # measured on sim3 restricted_printed over its 0.18 s): 10x the bound there.
-    traj_rel = TRAJECTORY_REL if config.null_space == "printed" else 10.0 * TRAJECTORY_REL
+    traj_rel = TRAJECTORY_REL if got["null_space"] == "printed" else 10.0 * TRAJECTORY_REL
     for key in ("q", "v"):
-        diff = float(np.max(np.linalg.norm(ref[key] - fast[key], axis=1)))
-        scale = float(np.max(np.linalg.norm(ref[key], axis=1)))
-        assert diff <= traj_rel * scale, f"{key}: {diff / scale:.3g} relative"
+        assert got["traj_rel"][key] <= traj_rel, f"{key}: {got['traj_rel'][key]:.3g} relative"
 
 
 @pytest.mark.parametrize("null_space", ["restricted", "restricted_printed"])
