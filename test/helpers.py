@@ -287,3 +287,31 @@ def assert_log_time_order(mcap: Path) -> list[tuple[str, int]]:
     back = np.flatnonzero(np.diff(times) < 0)
     assert back.size == 0, [records[i : i + 2] for i in back[:5]]
     return records
+
+
+def frame_position(to: str, *tf_messages: Any) -> Any:
+    """Position of frame ``to`` in jem_base, composed along the (parent, translation,
+    rotation) chain of the decoded TFMessages ``tf_messages`` (e.g. a /tf and the
+    /tf_static)."""
+    import numpy as np
+
+    from jem_msgs_py import topics
+
+    frames = {}
+    for msg in tf_messages:
+        for t in msg.transforms:
+            tr, r = t.transform.translation, t.transform.rotation
+            frames[t.child_frame_id] = (t.header.frame_id, np.array([tr.x, tr.y, tr.z]), r)
+    pos, frame = np.zeros(3), to
+    while frame != topics.BASE_FRAME:
+        parent, p, r = frames[frame]
+        x, y, z, w = r.x, r.y, r.z, r.w
+        rot = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        pos, frame = rot @ pos + p, parent
+    return pos

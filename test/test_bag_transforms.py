@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from helpers import PARAMS_DIR, assert_log_time_order, run_cli
+from helpers import PARAMS_DIR, assert_log_time_order, frame_position, run_cli
 from mcap.records import Schema
 from rosbags.typesys import Stores, get_typestore
 
@@ -85,35 +85,6 @@ def _rosbags_messages(bag: Path) -> dict[str, list[tuple[int, Any]]]:
     return out
 
 
-def _position(frames: dict[str, tuple[str, np.ndarray, np.ndarray]], frame: str) -> np.ndarray:
-    """Position of ``frame`` in jem_base through the (parent, translation, xyzw) chain."""
-    pos = np.zeros(3)
-    while frame != topics.BASE_FRAME:
-        parent, p, (x, y, z, w) = frames[frame]
-        rot = np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-            ]
-        )
-        pos, frame = rot @ pos + p, parent
-    return pos
-
-
-def _frames(*messages: Any) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
-    out = {}
-    for msg in messages:
-        for t in msg.transforms:
-            tr, r = t.transform.translation, t.transform.rotation
-            out[t.child_frame_id] = (
-                t.header.frame_id,
-                np.array([tr.x, tr.y, tr.z]),
-                np.array([r.x, r.y, r.z, r.w]),
-            )
-    return out
-
-
 def test_rosbags_decodes_the_arm_and_transforms_equal_the_pose(bag: Path) -> None:
     got = _rosbags_messages(bag)
     for topic in (topics.TF, topics.TF_STATIC, topics.ROBOT_DESCRIPTION):
@@ -142,7 +113,7 @@ def test_rosbags_decodes_the_arm_and_transforms_equal_the_pose(bag: Path) -> Non
     for stamp, msg in tf_by_stamp.items():
         if stamp in poses:
             p = poses[stamp]
-            tool = _position(_frames(msg, static), topics.TOOL_FRAME)
+            tool = frame_position(topics.TOOL_FRAME, msg, static)
             assert np.abs(tool - [p.x, p.y, p.z]).max() < 1e-9, stamp
             compared += 1
     assert compared >= len(tf_by_stamp) - 1

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from helpers import PARAMS_DIR, ros_env, run_cli
+from helpers import PARAMS_DIR, frame_position, ros_env, run_cli
 from rosbags.typesys import Stores, get_typestore
 
 from jem_msgs_py import topics
@@ -116,30 +116,6 @@ class Client:
 
     def close(self) -> None:
         self._stack.close()
-
-
-def _chain(tf_msg: Any, static: Any, to: str = topics.TOOL_FRAME) -> np.ndarray:
-    """Position of frame ``to`` in jem_base from the transforms of a TFMessage (+ static)."""
-    parent = {}
-    for t in [*tf_msg.transforms, *static.transforms]:
-        r, p = t.transform.rotation, t.transform.translation
-        parent[t.child_frame_id] = (
-            t.header.frame_id,
-            np.array([p.x, p.y, p.z]),
-            (r.x, r.y, r.z, r.w),
-        )
-    pos, frame = np.zeros(3), to
-    while frame != topics.BASE_FRAME:
-        up, p, (x, y, z, w) = parent[frame]
-        rot = np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-            ]
-        )
-        pos, frame = rot @ pos + p, up
-    return pos
 
 
 def test_live_view_serves_transforms_of_joint_states() -> None:
@@ -243,7 +219,7 @@ def test_jem_view_serves_a_running_graph(tmp_path: Path, ros_domain: int, run_no
             r = tf_msg.transforms[1].transform.rotation
             assert np.allclose([r.x, r.y, r.z, r.w], quat[0, 1], atol=1e-15)
             matched += 1
-        assert np.isfinite(_chain(tf_msg, static)).all()
+        assert np.isfinite(frame_position(topics.TOOL_FRAME, tf_msg, static)).all()
     assert matched >= 1
 
 
