@@ -79,6 +79,22 @@ class Samples:
     status_rows: list[np.ndarray] = field(default_factory=list)  # (st.SIZE,) each
     reasons: list[str] = field(default_factory=list)  # the controller's ERROR messages
 
+    def add_message(self, topic: str, data: bytes) -> None:
+        """One CDR message of a :data:`SUMMARY_TOPICS` topic (from a bag or a live sink)."""
+        if topic == T_JOINT_STATES:
+            stamp, pos = joint_state_head(data)
+            self.out_pos[stamp] = pos
+        elif topic == T_MOTOR_STATES:
+            stamp, pos = joint_state_head(data)
+            self.motor_pos[stamp] = pos
+        elif topic == T_STATUS:
+            self.add_status(float64_array_data(data))
+        elif topic == T_DIAGNOSTICS:
+            from diagnostic_msgs.msg import DiagnosticArray
+            from rclpy.serialization import deserialize_message
+
+            self.add_diagnostics(deserialize_message(data, DiagnosticArray))
+
     def add_status(self, row: np.ndarray) -> None:
         if row.size >= st.SIZE:
             self.status_rows.append(np.array(row[: st.SIZE], dtype=float))
@@ -258,25 +274,13 @@ def float64_array_data(cdr: bytes) -> np.ndarray:
 
 def collect_bag(bag_dir: str | os.PathLike[str]) -> Samples:
     """:class:`Samples` of a bag folder, by the fast CDR readers."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.serialization import deserialize_message
-
     from jem_msgs_py.bag import BagReader
 
     out = Samples()
     with BagReader(bag_dir) as reader:
         present = [t for t in SUMMARY_TOPICS if t in reader.topics()]
         for topic, _type, data, _log_time in reader.messages(topics=present):
-            if topic == T_JOINT_STATES:
-                stamp, pos = joint_state_head(data)
-                out.out_pos[stamp] = pos
-            elif topic == T_MOTOR_STATES:
-                stamp, pos = joint_state_head(data)
-                out.motor_pos[stamp] = pos
-            elif topic == T_STATUS:
-                out.add_status(float64_array_data(data))
-            elif topic == T_DIAGNOSTICS:
-                out.add_diagnostics(deserialize_message(data, DiagnosticArray))
+            out.add_message(topic, data)
     return out
 
 
@@ -385,20 +389,7 @@ class SummarySink:
                     self._one(topic, p)
 
     def _one(self, topic: str, data: bytes) -> None:
-        out = self.samples
-        if topic == T_JOINT_STATES:
-            stamp, pos = joint_state_head(data)
-            out.out_pos[stamp] = pos
-        elif topic == T_MOTOR_STATES:
-            stamp, pos = joint_state_head(data)
-            out.motor_pos[stamp] = pos
-        elif topic == T_STATUS:
-            out.add_status(float64_array_data(data))
-        elif topic == T_DIAGNOSTICS:
-            from diagnostic_msgs.msg import DiagnosticArray
-            from rclpy.serialization import deserialize_message
-
-            out.add_diagnostics(deserialize_message(data, DiagnosticArray))
+        self.samples.add_message(topic, data)
 
     def _joint_states(self, topic: str, payloads: list[bytes]) -> None:
         first = payloads[0]
