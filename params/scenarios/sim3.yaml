@@ -13,7 +13,7 @@ jem_plant:
     lockstep_min_subscribers: 2   # the controller and the recorder, so nothing is lost
     lockstep_min_clock_subscribers: 1  # the recorder's /clock reader, matched before state 0
     # The paper's simulations have no actuator saturation: the bound is far above the
-    # controller's divergence limit (5000 N m), so a divergence, not the plant, ends a run.
+    # controller's divergence limit (tau_limit 100 N m): a divergence, not the plant, ends a run.
     torque_limit: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0]
 jem_controller:
   ros__parameters:
