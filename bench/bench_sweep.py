@@ -10,7 +10,11 @@ worker, so
 - ``runs_per_10_min``: samples of ``--end-time`` s that 2 workers finish in 10 minutes
   (with ``--end-time 40``: full 40 s runs, target >= 200);
 - ``engine_overhead``: wall time of the 1-worker sweep over the sum of its runs' own times,
-  minus 1 (start, scheduling, transfer; target <= 0.05).
+  minus 1 (start, scheduling, transfer; target <= 0.05);
+- ``machine_scaling_2_vs_1``: the ceiling the engine is held to: the same samples in one
+  and in two plain processes (no Dask), throughput of two over one. Two runs at once on
+  two cores share the memory bandwidth and caches; ``scaling_2_vs_1`` can only approach
+  this figure.
 
     python bench/bench_sweep.py [--end-time 40] [--runs 6] [--smoke]
 """
@@ -58,6 +62,20 @@ def _sweep(workers: int, samples: list[dict[str, Any]]) -> tuple[float, float, l
     return wall, sum(r.get("task_s", 0.0) for r in rows), [str(r["outcome"]) for r in rows]
 
 
+def _plain(processes: int, samples: list[dict[str, Any]]) -> float:
+    """Wall s of ``samples`` through ``processes`` plain worker processes (no engine), the
+    pool started before the clock (as a cluster is not: this is the machine's ceiling)."""
+    import concurrent.futures
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(processes, mp_context=ctx) as pool:
+        list(pool.map(run_sample, [dict(s, end_time=0.01) for s in samples[:processes]]))
+        t0 = time.perf_counter()
+        list(pool.map(run_sample, samples))
+        return time.perf_counter() - t0
+
+
 def run(end_time_s: float = 40.0, runs: int = 6) -> dict[str, Any]:
     """The figures (see the module docstring); ``runs`` samples per worker."""
     one = _samples(runs, end_time_s)
@@ -65,7 +83,9 @@ def run(end_time_s: float = 40.0, runs: int = 6) -> dict[str, Any]:
     wall_1, work_1, outcomes_1 = _sweep(1, one)
     wall_2, work_2, outcomes_2 = _sweep(2, two)
     rate_1, rate_2 = len(one) / wall_1, len(two) / wall_2
+    plain_1, plain_2 = _plain(1, one), _plain(2, two)
     return {
+        "machine_scaling_2_vs_1": (len(two) / plain_2) / (len(one) / plain_1),
         "end_time_s": end_time_s,
         "samples_1_worker": len(one),
         "samples_2_workers": len(two),
@@ -90,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     r = run(**kwargs)
     print(f"runs of {r['end_time_s']:g} s, mean {r['run_s_mean']:.2f} s each (1 worker)")
     print(f"scaling_2_vs_1       {r['scaling_2_vs_1']:.2f}")
+    print(f"machine_scaling      {r['machine_scaling_2_vs_1']:.2f} (2 plain processes vs 1)")
     print(f"runs_per_10_min      {r['runs_per_10_min']:.0f}")
     print(f"engine_overhead      {r['engine_overhead']:.3f}")
     print(f"outcomes             {', '.join(r['outcomes'])}")
