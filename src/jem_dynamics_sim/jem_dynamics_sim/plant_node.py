@@ -87,7 +87,7 @@ from jem_msgs_py.params import (
     node_main,
 )
 from jem_msgs_py.rt_sched import apply as apply_rt_sched
-from jem_msgs_py.take import take_pending
+from jem_msgs_py.take import SubscriptionWaiter, take_pending
 
 from .brakes import BrakedArm
 from .cycle_stats import LatenessHistogram
@@ -288,24 +288,47 @@ class PlantNode(Node):
 
     # -- lockstep --------------------------------------------------------------
     def run_lockstep(self, executor: Any) -> int:
+        """Publish a state, wait for the effort stamped with it, step; until the end time.
+
+        The executor serves only the wait for the peers. In the run the loop takes the
+        efforts itself and sleeps in one reused wait set on the effort subscription
+        (:class:`jem_msgs_py.take.SubscriptionWaiter`): an executor wake-up costs ~190 us,
+        as much as the rest of a cycle. The diagnostics go out from the loop on their
+        period, as in realtime."""
         self._wait_for_peers(executor)
+        waiter = SubscriptionWaiter(self.context, [self._effort_sub])
+        try:
+            return self._lockstep_loop(waiter)
+        finally:
+            waiter.destroy()
+
+    def _lockstep_loop(self, waiter: SubscriptionWaiter) -> int:
         timeout = self.cfg.lockstep_timeout_s
         end_step = self.cfg.end_step
+        diag_period = self.cfg.diagnostics_period_s
+        next_diag = time.monotonic() + diag_period
         while True:
             stamp_ns = self._k * self.cfg.dt_ns  # integer ns: no drift
             self._awaiting_ns, self._answer = stamp_ns, None
             self._publish_state(stamp_ns, self._tau)
             deadline = time.monotonic() + timeout
-            while self._answer is None:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
+            while True:
+                stop.raise_if_stopped(self.context)
+                self._take_efforts()
+                now = time.monotonic()
+                if now >= next_diag:
+                    self.publish_diagnostics()
+                    next_diag = now + diag_period
+                if self._answer is not None:
+                    break
+                if now >= deadline:
                     self.get_logger().error(
                         f"lockstep: no effort answered the state at t = {stamp_ns * 1e-9:.3f} s "
                         f"within {timeout:g} s; stopping"
                     )
                     self.finish()
                     return EXIT_FAILURE
-                self._spin_once(executor, min(remaining, 0.1))
+                waiter.wait(min(deadline, next_diag) - now)
             self._tau = self._answer
             self._count("efforts_applied")
             if end_step and self._k >= end_step:
