@@ -470,7 +470,9 @@ def run(_options: argparse.Namespace | None, _argv: list[str]) -> int:
     params = declare_parameters(node, SPECS)
     recorder = Recorder(node, params)
     # At SIGINT/SIGTERM (node_main's stop flag; the context stays up): stop polling,
-    # then take what DDS has delivered but nobody has taken yet.
+    # then take what DDS has delivered but nobody has taken yet. A second signal must
+    # not cut the closing of the bag short (jem_sim escalates to SIGTERM after 5 s).
+    stop.finish_on_every_signal()
     try:
         next_discovery = time.monotonic() + recorder.discovery_period_s
         while stop.running():

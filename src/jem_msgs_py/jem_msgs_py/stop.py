@@ -20,6 +20,7 @@ from typing import Any
 
 _requested = threading.Event()
 _signals = 0
+_force_on_second = True
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -27,17 +28,25 @@ def _on_signal(signum: int, _frame: Any) -> None:
     global _signals
     _signals += 1
     _requested.set()
-    if _signals > 1:
+    if _signals > 1 and _force_on_second:
         raise KeyboardInterrupt(f"signal {signal.Signals(signum).name} received twice")
 
 
 def install() -> None:
     """Take SIGINT and SIGTERM for this process (main thread only); clears the flag."""
-    global _signals
+    global _signals, _force_on_second
     _signals = 0
+    _force_on_second = True
     _requested.clear()
     for sig in SIGNALS:
         signal.signal(sig, _on_signal)
+
+
+def finish_on_every_signal() -> None:
+    """Never force: a second signal is only one more request. For a node whose end
+    must not be cut short (the recorder closing its bag); SIGKILL still ends it."""
+    global _force_on_second
+    _force_on_second = False
 
 
 def request() -> None:
