@@ -668,10 +668,11 @@ def node_main(
         except (KeyboardInterrupt, ExternalShutdownException):
             return EXIT_OK
         except Exception as exc:
-            # SIGINT/SIGTERM shut the context down while rclpy was inside a call on one of
-            # its entities (e.g. taking a message): rclpy raises from that call. The user
-            # asked to stop; anything raised while the context is still up is a real error:
-            # one line here, the trace in a log file.
+            # The context was shut down from outside (another part of the process, or a
+            # run that installs rclpy's handlers) while rclpy was inside a call on one of
+            # its entities (e.g. taking a message): rclpy raises from that call. Anything
+            # raised while the context is still up is a real error: one line here, the
+            # trace in a log file.
             if not rclpy.ok():
                 return EXIT_OK
             return report_internal_error(prog, exc)

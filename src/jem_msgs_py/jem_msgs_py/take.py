@@ -36,7 +36,8 @@ class SubscriptionWaiter:
     (``docs/performance.md``, "Third round"). No SIGINT guard condition: with one
     registered, a controller on SCHED_FIFO crashed (SIGSEGV) once at Ctrl-C, likely as
     rclpy's signal thread triggered it while the woken loop destroyed it; each wait is
-    capped at ``MAX_WAIT_S`` instead, so the caller sees a shut-down context within that.
+    capped at ``MAX_WAIT_S`` instead, so the caller sees a stop request
+    (:mod:`jem_msgs_py.stop`) or a shut-down context within that.
     """
 
     MAX_WAIT_S = 0.1
