@@ -58,6 +58,10 @@ CONTROLLER_PARAMS = {
     "path": {"length_m": 0.05, "duration_s": 60.0},
     "gains": {"K_p": [10.0] * 6, "K_d": [5.0] * 6, "G_M": [5000.0] * 3, "D_mc": [1.0] * 9},
     "state_timeout_ms": 500.0,
+    # The recorder matched before the first answer, as jem_sim sets it: an effort answered
+    # before DDS discovery matched the recorder's reader (1.4 s of them once, under load)
+    # would be missing from the bag and fail the "nothing lost" check.
+    "wait_for_subscribers": 1,
 }
 
 
