@@ -12,7 +12,7 @@ CORE := src/jem_core
 CORE_SRC := $(CORE)/CMakeLists.txt $(CORE)/pyproject.toml $(wildcard $(CORE)/src/*.cpp $(CORE)/src/*.hpp)
 PYTEST_ARGS ?=
 
-.PHONY: install run test lint format bench results lock clean soak robustness sweep-demo
+.PHONY: install run test lint format bench results lock clean soak robustness sweep-demo identify
 
 install: $(STAMP)
 
@@ -60,6 +60,13 @@ ROBUST := vsc mcc mcc_auto
 robustness: install
 	for s in $(ROBUST); do $(BIN)/jem_sweep run params/sweeps/robust_$$s.yaml --out bags/robustness/$$s || exit 1; done
 	$(BIN)/jem_sweep report $(foreach s,$(ROBUST),bags/robustness/$(s)) --out docs/figures/robustness --title "Robustness to controller-model errors"
+
+# The identification of docs/identification.md: CMA-ES over the model's free parameters,
+# 5 scenario runs per evaluation on the sweep engine (1 worker). Resumable: rerun to go on.
+IDENTIFY_BUDGET ?= 200
+identify: install
+	$(BIN)/jem_identify search --out bags/identify --budget $(IDENTIFY_BUDGET) --end-time 25
+	$(BIN)/jem_identify evaluate --params bags/identify/best.json --out bags/identify/best
 
 # A small real sweep (8 runs of 6 s): its table and figures in bags/sweep_demo.
 sweep-demo: install

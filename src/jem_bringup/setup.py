@@ -34,6 +34,7 @@ setup(
         "console_scripts": [
             "jem_sim = jem_bringup.sim_cli:main",
             "jem_sweep = jem_bringup.sweep.cli:main",
+            "jem_identify = jem_bringup.identify:main",
         ],
     },
 )

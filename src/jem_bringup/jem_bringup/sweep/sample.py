@@ -30,7 +30,7 @@ import copy
 import math
 import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -116,16 +116,22 @@ def _json_value(x: Any) -> Any:
     return x
 
 
-def run_sample(sample: Mapping[str, Any]) -> dict[str, Any]:
+def run_sample(
+    sample: Mapping[str, Any],
+    measures: Callable[[Any], Mapping[str, Any]] | None = None,
+) -> dict[str, Any]:
     """Run one sample offline and return its row; never raises for a bad sample.
 
     An exception of the run (a parameter the node refuses, a model error out of range, a
     controller that raises) becomes ``outcome = "error"`` with the message in ``reason``.
+    ``measures(samples)``: extra row fields from the run's
+    :class:`~jem_bringup.runner.summary.Samples` (what a study needs beyond the summary,
+    e.g. the status trace); its fields are added to the row.
     """
     t0 = time.monotonic()
     row: dict[str, Any] = {"id": str(sample.get("id", "")), "bag": ""}
     try:
-        row.update(_run(sample))
+        row.update(_run(sample, measures))
     except Exception as exc:  # a sample's failure is its outcome, not the sweep's
         last = traceback.extract_tb(exc.__traceback__)[-1:] or None
         where = f" ({Path(last[0].filename).name}:{last[0].lineno})" if last else ""
@@ -142,7 +148,9 @@ def run_sample(sample: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _run(sample: Mapping[str, Any]) -> dict[str, Any]:
+def _run(
+    sample: Mapping[str, Any], measures: Callable[[Any], Mapping[str, Any]] | None = None
+) -> dict[str, Any]:
     from jem_bringup.runner import summary as sm
     from jem_bringup.runner.offline import run_offline
     from jem_bringup.runner.plant_setup import PlantSetup, plant_setup, section_values
@@ -203,6 +211,8 @@ def _run(sample: Mapping[str, Any]) -> dict[str, Any]:
         outcome = "diverged"
     else:
         outcome = "failed"
+    if measures is not None:
+        summary.update(measures(samples))
     summary = {
         k: (None if isinstance(v, float) and not math.isfinite(v) else v)
         for k, v in summary.items()

@@ -1,0 +1,542 @@
+"""Identify the arm's unknown geometry from the paper's section 5 outcomes: ``jem_identify``.
+
+The free numbers of the model are :data:`jem_description.geometry.PARAMETERS` (each bounded
+so that the public facts of docs/model.md hold). One *evaluation* of a parameter vector runs
+the five scenarios (Sims 1-4 and sim4_auto, offline, compiled core) with the generated URDF
+as the plant's and the controller's model and the laws in the null-space form
+:data:`NULL_SPACE`, and scores them with :func:`objective`: a sum of smooth penalty terms,
+zero when all five outcomes of the paper hold. :func:`search` minimises it with CMA-ES over
+the normalised box, each generation's runs on the sweep engine
+(:func:`jem_bringup.sweep.run_samples`); every evaluation is appended to
+``DIR/evaluations.jsonl`` and a rerun of the same command replays that log into the
+optimiser and goes on.
+
+Commands::
+
+    jem_identify search --out DIR --budget N [--end-time S] [--workers N]
+    jem_identify evaluate --out DIR [--params FILE.json] [--end-time S]
+    jem_identify urdf --params FILE.json --out FILE.urdf
+    jem_identify sensitivity --params FILE.json --out DIR [--points N]
+
+Exit codes: 0 done, 2 a bad argument or file, 1 an internal error.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main, out
+
+PROG = "jem_identify"
+# The five scenarios of the paper's section 5 and their files (relative to --scenarios).
+SCENARIOS: tuple[str, ...] = ("sim1", "sim2", "sim3", "sim4", "sim4_auto")
+DEFAULT_SCENARIO_DIR = "params/scenarios"
+# The identification runs the laws in the form that is singular where det A = 0 and keeps
+# rmc and vsc distinct (docs/controller.md, "The null-space forms"): the restricted inverse
+# with the paper's right-hand side. `restricted` makes rmc and vsc one law wherever det A
+# != 0, so "Sim 1 fails, Sim 2 completes" could not hold; `printed` has no algorithmic
+# singularity at all, so "fails at a det A crossing" could not hold.
+NULL_SPACE = "restricted_printed"
+EVALUATIONS_FILE = "evaluations.jsonl"
+SETTINGS_FILE = "settings.json"
+BEST_FILE = "best.json"
+
+# The paper's statements as numbers (section 5.1).
+T_FAIL = {"sim1": 10.0, "sim3": 15.0}  # [s] "around 10 s", "around 15 s"
+T_TOL = 1.0  # [s] "near": within 1 s of the stated time costs nothing
+CROSS_TOL = 0.5  # [s] the failure is "at" a det A crossing: one within 0.5 s before it
+NO_CROSSING_S = 10.0  # [s] the crossing term of a run whose det A never changes sign
+SIM2_DEFLECTION_DEG = 0.5  # [deg] "well under a degree"
+ERROR_PENALTY = 100.0  # a run that raised: worse than any outcome
+RATIO_CAP = 10.0  # a deflection ratio term is capped (Sim 3 failing at once has ~0 deflection)
+
+
+# -- one run in a worker ---------------------------------------------------------------------
+
+
+def status_measures(samples: Any) -> dict[str, Any]:
+    """What the objective needs beyond the summary: where det A changes sign before the
+    run ended or diverged, and the lowest normalised measure (vs_sigma_ratio)."""
+    from jem_msgs_py import status as st
+
+    status = np.array(samples.status_rows).reshape(-1, st.SIZE)
+    if not len(status):
+        return {"det_a_crossings_s": [], "min_measure": None, "min_measure_t_s": None}
+    status = status[np.argsort(status[:, st.SIM_TIME], kind="stable")]
+    det = status[:, st.DET_A]
+    t = status[:, st.SIM_TIME]
+    sign = np.sign(det)
+    change = np.flatnonzero((sign[1:] != sign[:-1]) & (sign[1:] != 0) & (sign[:-1] != 0)) + 1
+    measure = status[:, st.MEASURE]
+    finite = np.isfinite(measure)
+    k = int(np.argmin(np.where(finite, measure, np.inf))) if finite.any() else None
+    return {
+        "det_a_crossings_s": [float(x) for x in t[change][:50]],
+        "min_measure": float(measure[k]) if k is not None else None,
+        "min_measure_t_s": float(t[k]) if k is not None else None,
+    }
+
+
+def scenario_task(sample: Mapping[str, Any]) -> dict[str, Any]:
+    """The engine's task: one scenario of one parameter vector (``sample["model"]``).
+
+    The URDF is generated here, in the worker, from the vector (the sample stays a small
+    JSON-able dict) and set as both nodes' ``urdf_path``; the laws get ``null_space``.
+    """
+    from jem_bringup.sweep.sample import run_sample
+    from jem_description import geometry
+
+    sample = dict(sample)
+    x = sample.pop("model")
+    null_space = sample.pop("null_space", NULL_SPACE)
+    with tempfile.TemporaryDirectory(prefix="jem_identify_") as tmp:
+        urdf = Path(tmp) / "model.urdf"
+        try:
+            urdf.write_text(geometry.urdf_text(x))
+        except ValueError as exc:
+            return {"id": str(sample.get("id", "")), "outcome": "error", "reason": str(exc)}
+        sample["plant"] = {**(sample.get("plant") or {}), "urdf_path": str(urdf)}
+        sample["controller"] = {
+            **(sample.get("controller") or {}),
+            "urdf_path": str(urdf),
+            "null_space": null_space,
+        }
+        return run_sample(sample, measures=status_measures)
+
+
+def samples_of(
+    eval_id: str,
+    x: Sequence[float],
+    scenario_dir: str | os.PathLike[str],
+    end_time: float | None,
+    null_space: str = NULL_SPACE,
+) -> list[dict[str, Any]]:
+    """The five engine samples of one evaluation (ids ``EVAL/SCENARIO``)."""
+    return [
+        {
+            "id": f"{eval_id}/{name}",
+            "scenario": str(Path(scenario_dir) / f"{name}.yaml"),
+            "end_time": end_time,
+            "model": [float(v) for v in x],
+            "null_space": null_space,
+        }
+        for name in SCENARIOS
+    ]
+
+
+# -- the objective ---------------------------------------------------------------------------
+
+
+def _max_deflection_deg(row: Mapping[str, Any]) -> float:
+    defl = [v for v in (row.get("max_deflection_rad") or []) if v is not None]
+    return math.degrees(max(defl)) if defl else math.inf
+
+
+def _failed_at(row: Mapping[str, Any]) -> float | None:
+    """When the run stopped early (divergence, refused effort), else None."""
+    if row.get("diverged_at") is not None:
+        return float(row["diverged_at"])
+    if not row.get("completed"):
+        return float(row.get("sim_time_s") or 0.0)
+    return None
+
+
+def _fail_term(row: Mapping[str, Any], target: float) -> dict[str, float]:
+    """ "Fails at a det A crossing near ``target``": time error beyond T_TOL [s] plus the
+    distance of the failure from the last det A crossing before it, beyond CROSS_TOL [s].
+    A run that completes is scored as failing at its end, and its crossing term is the
+    distance of its crossing nearest ``target`` (a gradient towards the right geometry)."""
+    end = float(row.get("end_time_s") or 0.0)
+    crossings = [float(c) for c in row.get("det_a_crossings_s") or []]
+    t_fail = _failed_at(row)
+    if t_fail is None:
+        time_err = max(0.0, end - target - T_TOL)
+        near = min((abs(c - target) for c in crossings), default=NO_CROSSING_S)
+        cross_err = min(NO_CROSSING_S, near)
+    else:
+        time_err = max(0.0, abs(t_fail - target) - T_TOL)
+        before = [t_fail - c for c in crossings if c <= t_fail + 1e-9]
+        cross_err = min(NO_CROSSING_S, max(0.0, min(before, default=NO_CROSSING_S) - CROSS_TOL))
+    return {"time": time_err, "crossing": cross_err}
+
+
+def _complete_term(row: Mapping[str, Any]) -> float:
+    """ "Completes": the seconds of the run missing after an early stop [s]."""
+    t_fail = _failed_at(row)
+    if t_fail is None:
+        return 0.0
+    return max(0.0, float(row.get("end_time_s") or 0.0) - t_fail)
+
+
+def objective(rows: Mapping[str, Mapping[str, Any]]) -> tuple[float, dict[str, float]]:
+    """The penalty of one evaluation from its five rows (by scenario name): total and terms.
+
+    Terms (each zero when the paper's statement holds):
+
+    - ``sim1.time``, ``sim1.crossing``: Sim 1 (rmc, 1 m) "becomes unstable at an algorithmic
+      singularity around 10 s": failure time error beyond 1 s, and failure more than 0.5 s
+      after the last det A sign change [s];
+    - ``sim2.complete``, ``sim2.deflection``: Sim 2 (vsc, 1 m) completes "with small
+      vibrations": seconds missing, and max deflection / 0.5 deg - 1 beyond 0;
+    - ``sim3.time``, ``sim3.crossing``: Sim 3 (vsc, 3 m) fails at an algorithmic singularity
+      around 15 s, as for Sim 1;
+    - ``sim4.complete``, ``sim4.deflection`` (and the same for ``sim4_auto``): Sim 4 (mcc
+      from 8 to 15 s) passes the singularity and completes the 3 m path, with deflections
+      no larger than Sim 3's before its failure: seconds missing, and
+      max deflection / Sim 3's - 1 beyond 0 (capped at 10).
+
+    A scenario whose run raised (``outcome`` error or crashed) costs ERROR_PENALTY.
+    """
+    terms: dict[str, float] = {}
+    for name in SCENARIOS:
+        row = rows.get(name) or {}
+        if row.get("outcome") in (None, "error", "crashed"):
+            terms[f"{name}.error"] = ERROR_PENALTY
+    if terms:
+        return float(sum(terms.values())), terms
+    for name in ("sim1", "sim3"):
+        for key, value in _fail_term(rows[name], T_FAIL[name]).items():
+            terms[f"{name}.{key}"] = value
+    terms["sim2.complete"] = _complete_term(rows["sim2"])
+    terms["sim2.deflection"] = max(0.0, _max_deflection_deg(rows["sim2"]) / SIM2_DEFLECTION_DEG - 1)
+    terms["sim2.deflection"] = min(RATIO_CAP, terms["sim2.deflection"])
+    sim3 = _max_deflection_deg(rows["sim3"])
+    for name in ("sim4", "sim4_auto"):
+        terms[f"{name}.complete"] = _complete_term(rows[name])
+        ratio = _max_deflection_deg(rows[name]) / sim3 if sim3 > 0 else math.inf
+        terms[f"{name}.deflection"] = min(RATIO_CAP, max(0.0, ratio - 1.0))
+    return float(sum(terms.values())), terms
+
+
+def outcome_line(name: str, row: Mapping[str, Any]) -> str:
+    """One line: how a scenario ended, its deflection and its det A crossings."""
+    t_fail = _failed_at(row)
+    how = "completed" if t_fail is None else f"{row.get('outcome')} at {t_fail:.3f} s"
+    cross = ", ".join(f"{c:.2f}" for c in (row.get("det_a_crossings_s") or [])[:6]) or "none"
+    return (
+        f"{name}: {how}; max deflection {_max_deflection_deg(row):.3f} deg;"
+        f" det A crossings [s]: {cross}"
+    )
+
+
+# -- running evaluations on the engine -------------------------------------------------------
+
+
+def evaluate_many(
+    candidates: Sequence[tuple[str, Sequence[float]]],
+    *,
+    scenario_dir: str | os.PathLike[str],
+    end_time: float | None,
+    workers: int | None = None,
+    address: str | None = None,
+    on_eval: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Evaluate ``(eval_id, x)`` pairs through the sweep engine; one record per candidate.
+
+    A record: ``id``, ``x`` (the parameter vector), ``params`` (by name), ``f`` and
+    ``terms`` (:func:`objective`), ``rows`` (the five rows, by scenario). ``on_eval`` sees
+    each record as soon as its five runs are back.
+    """
+    from jem_bringup.sweep import run_samples
+    from jem_description import geometry
+
+    samples = [s for eid, x in candidates for s in samples_of(eid, x, scenario_dir, end_time)]
+    xs = {eid: [float(v) for v in x] for eid, x in candidates}
+    pending: dict[str, dict[str, Any]] = {eid: {} for eid, _ in candidates}
+    records: dict[str, dict[str, Any]] = {}
+
+    def on_row(row: dict[str, Any]) -> None:
+        eid, name = str(row["id"]).rsplit("/", 1)
+        pending[eid][name] = row
+        if len(pending[eid]) == len(SCENARIOS):
+            f, terms = objective(pending[eid])
+            rec = {
+                "id": eid,
+                "x": xs[eid],
+                "params": geometry.as_dict(xs[eid]),
+                "f": f,
+                "terms": terms,
+                "rows": pending[eid],
+            }
+            records[eid] = rec
+            if on_eval is not None:
+                on_eval(rec)
+
+    run_samples(samples, task=scenario_task, workers=workers, address=address, on_row=on_row)
+    return [records[eid] for eid, _ in candidates]
+
+
+def read_log(path: Path) -> list[dict[str, Any]]:
+    """The records of an evaluation log (a line torn by a kill is dropped)."""
+    if not path.is_file():
+        return []
+    recs = []
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(rec, dict) and "id" in rec and "f" in rec:
+            recs.append(rec)
+    return recs
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
+
+
+def search(
+    out_dir: str | os.PathLike[str],
+    *,
+    budget: int,
+    scenario_dir: str | os.PathLike[str] = DEFAULT_SCENARIO_DIR,
+    end_time: float | None = None,
+    seed: int = 12,
+    sigma0: float = 0.25,
+    popsize: int | None = None,
+    workers: int | None = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any] | None:
+    """CMA-ES over the normalised parameter box from the shipped model, ``budget``
+    evaluations in all (those in the log count); the best record, or None.
+
+    Resumable: the generations in ``DIR/evaluations.jsonl`` are replayed into the optimiser
+    (ask, then tell with the logged candidates and values), a generation cut short is
+    completed, and the search goes on. The settings are in ``DIR/settings.json``: a rerun
+    with other settings in the same folder is refused (UserError).
+    """
+    import cma
+
+    from jem_description import geometry
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = {
+        "seed": seed,
+        "sigma0": sigma0,
+        "popsize": popsize,
+        "end_time": end_time,
+        "null_space": NULL_SPACE,
+        "scenarios": [str(Path(scenario_dir) / f"{n}.yaml") for n in SCENARIOS],
+        "parameters": list(geometry.NAMES),
+    }
+    settings_path = out / SETTINGS_FILE
+    if settings_path.is_file():
+        before = json.loads(settings_path.read_text())
+        if before != json.loads(json.dumps(settings)):
+            raise UserError(f"--out {out}: holds a search with other settings; choose a new --out")
+    else:
+        settings_path.write_text(json.dumps(settings, indent=1) + "\n")
+    # Flat generations (every candidate failing alike, as near the shipped model; failure
+    # times are steps of 1 ms) must not end the search: cma widens its step itself, and
+    # the budget ends the search.
+    opts: dict[str, Any] = {
+        "bounds": [0.0, 1.0],
+        "seed": seed,
+        "verbose": -9,
+        "tolflatfitness": 10**9,
+        "tolfun": 0.0,
+        "tolfunhist": 0.0,
+    }
+    if popsize:
+        opts["popsize"] = popsize
+    es = cma.CMAEvolutionStrategy(list(geometry.to_unit(geometry.nominal())), sigma0, opts)
+    log_path = out / EVALUATIONS_FILE
+    logged = {rec["id"]: rec for rec in read_log(log_path)}
+    done = len(logged)
+    best: dict[str, Any] | None = min(logged.values(), key=lambda r: r["f"], default=None)
+    t0 = time.monotonic()
+    new = 0
+    if progress:
+        print(f"{PROG}: budget {budget}, {done} evaluations in the log", file=sys.stderr)
+    with log_path.open("a") as log:
+
+        def record(rec: dict[str, Any]) -> None:
+            nonlocal best, done, new
+            log.write(json.dumps(_json_safe(rec)) + "\n")
+            log.flush()
+            logged[rec["id"]] = rec
+            done += 1
+            new += 1
+            if best is None or rec["f"] < best["f"]:
+                best = rec
+            if progress:
+                rate = new / max(time.monotonic() - t0, 1e-9)
+                left = (budget - done) / rate / 60 if rate > 0 else math.inf
+                worst = sorted(rec["terms"].items(), key=lambda kv: -kv[1])[:2]
+                text = ", ".join(f"{k} {v:.2f}" for k, v in worst if v > 0) or "all hold"
+                print(
+                    f"{PROG}: [{done}/{budget}] {rec['id']} f = {rec['f']:.3f} ({text})"
+                    f" | best {best['f']:.3f} ({best['id']}) | {left:.1f} min left",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+        gen = 0
+        while not es.stop():
+            asked = es.ask()
+            ids = [f"g{gen:03d}c{i:02d}" for i in range(len(asked))]
+            # A logged candidate replaces the asked one: the optimiser continues as it ran.
+            unit = [
+                np.array(geometry.to_unit(logged[i]["x"])) if i in logged else a
+                for i, a in zip(ids, asked, strict=True)
+            ]
+            todo = [(i, geometry.from_unit(u)) for i, u in zip(ids, unit, strict=True)]
+            todo = [(i, x) for i, x in todo if i not in logged][: max(0, budget - done)]
+            if todo:
+                evaluate_many(
+                    todo,
+                    scenario_dir=scenario_dir,
+                    end_time=end_time,
+                    workers=workers,
+                    address=address,
+                    on_eval=record,
+                )
+            if not all(i in logged for i in ids):
+                break  # the budget ends inside this generation
+            es.tell(unit, [float(logged[i]["f"]) for i in ids])
+            gen += 1
+            if done >= budget:
+                break
+    if progress and es.stop():
+        print(f"{PROG}: CMA-ES stopped: {dict(es.stop())}", file=sys.stderr)
+    if best is not None:
+        (out / BEST_FILE).write_text(
+            json.dumps({"id": best["id"], "f": best["f"], "params": best["params"]}, indent=1)
+            + "\n"
+        )
+    return best
+
+
+# -- command line ----------------------------------------------------------------------------
+
+
+def _params_file(path: str | None) -> np.ndarray:
+    """The parameter vector of a JSON file (``{"params": {...}}`` or ``{name: value}``)."""
+    from jem_description import geometry
+    from jem_msgs_py.cli_errors import read_text
+
+    if path is None:
+        return geometry.nominal()
+    text = read_text(path, "--params")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UserError(f"--params {path}: not JSON ({exc})") from None
+    if isinstance(data, dict) and isinstance(data.get("params"), dict):
+        data = data["params"]
+    if not isinstance(data, dict):
+        raise UserError(f"--params {path}: expected an object of parameter values")
+    try:
+        return geometry.vector(data)
+    except ValueError as exc:
+        raise UserError(f"--params {path}: {exc}") from None
+
+
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(
+        prog=PROG,
+        description="Identify the arm's unknown geometry from the paper's section 5 outcomes.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("search", help="CMA-ES search (resumable) into a folder")
+    s.add_argument("--out", required=True, help="folder of the log (resumed if it exists)")
+    s.add_argument("--budget", type=int, required=True, help="evaluations in all (5 runs each)")
+    s.add_argument("--popsize", type=int, default=None, help="CMA-ES population (default: cma's)")
+    s.add_argument("--seed", type=int, default=12)
+    s.add_argument("--sigma0", type=float, default=0.25, help="initial step, normalised box")
+    e = sub.add_parser("evaluate", help="run the five scenarios of one parameter vector")
+    e.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
+    e.add_argument("--out", required=True, help="folder: evaluation.json and the bags")
+    for sp in (s, e):
+        sp.add_argument("--end-time", type=float, default=None, help="[s] (default: scenarios')")
+        sp.add_argument("--scenarios", default=DEFAULT_SCENARIO_DIR, help="folder of sim1..")
+        sp.add_argument("--workers", type=int, default=1, help="local engine workers")
+        sp.add_argument("--quiet", action="store_true")
+    u = sub.add_parser("urdf", help="write the URDF of a parameter vector")
+    u.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
+    u.add_argument("--out", required=True, help="URDF file to write")
+    return p
+
+
+def _check_common(args: Any) -> None:
+    if args.workers < 1:
+        raise UserError(f"--workers: must be at least 1, got {args.workers}")
+    if args.end_time is not None and not (math.isfinite(args.end_time) and args.end_time > 0):
+        raise UserError(f"--end-time: must be a positive number of seconds, got {args.end_time}")
+    for name in SCENARIOS:
+        if not (Path(args.scenarios) / f"{name}.yaml").is_file():
+            raise UserError(f"--scenarios {args.scenarios}: no {name}.yaml there")
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "urdf":
+        from jem_description import geometry
+
+        x = _params_file(args.params)
+        path = Path(args.out)
+        if path.is_dir():
+            raise UserError(f"--out {path}: is a folder, expected a file name")
+        path.write_text(geometry.urdf_text(x))
+        out(f"{PROG}: {path}")
+        return 0
+    _check_common(args)
+    folder = check_output_dir(args.out, "--out")
+    folder.mkdir(parents=True, exist_ok=True)
+    if args.command == "search":
+        if args.budget < 1:
+            raise UserError(f"--budget: must be at least 1, got {args.budget}")
+        if args.popsize is not None and args.popsize < 2:
+            raise UserError(f"--popsize: must be at least 2, got {args.popsize}")
+        if not (math.isfinite(args.sigma0) and 0 < args.sigma0 <= 1):
+            raise UserError(f"--sigma0: must be in (0, 1], got {args.sigma0}")
+        best = search(
+            folder,
+            budget=args.budget,
+            scenario_dir=args.scenarios,
+            end_time=args.end_time,
+            seed=args.seed,
+            sigma0=args.sigma0,
+            popsize=args.popsize,
+            workers=args.workers,
+            progress=not args.quiet,
+        )
+        if best is not None:
+            out(f"{PROG}: best f = {best['f']:.4f} ({best['id']}) -> {folder / BEST_FILE}")
+        return 0
+    x = _params_file(args.params)
+    (rec,) = evaluate_many(
+        [("eval", x)], scenario_dir=args.scenarios, end_time=args.end_time, workers=args.workers
+    )
+    (folder / "evaluation.json").write_text(json.dumps(_json_safe(rec), indent=1) + "\n")
+    for name in SCENARIOS:
+        out(outcome_line(name, rec["rows"][name]))
+    nonzero = {k: round(v, 4) for k, v in rec["terms"].items() if v > 0}
+    out(f"f = {rec['f']:.4f}" + (f" ({nonzero})" if nonzero else " (all five outcomes hold)"))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return cli_main(PROG, lambda: _run(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

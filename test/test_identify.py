@@ -1,0 +1,151 @@
+"""jem_identify: the objective's terms, and a short search through the sweep engine that
+writes its log and resumes without re-running what it logged."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from jem_bringup import identify
+from jem_description import geometry
+from jem_description.model import load_model
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = REPO / "params" / "scenarios"
+
+
+def _row(completed: bool, t_fail: float | None, defl_deg: float, crossings=(), end=40.0):
+    rad = math.radians(defl_deg)
+    return {
+        "outcome": "completed" if completed else "diverged",
+        "completed": completed,
+        "diverged_at": t_fail,
+        "sim_time_s": end if completed else t_fail,
+        "end_time_s": end,
+        "max_deflection_rad": [rad / 3, rad, rad / 2],
+        "det_a_crossings_s": list(crossings),
+    }
+
+
+def _paper() -> dict:
+    """Rows as the paper describes its five runs."""
+    return {
+        "sim1": _row(False, 10.2, 0.1, [3.0, 10.0]),
+        "sim2": _row(True, None, 0.3),
+        "sim3": _row(False, 15.3, 1.2, [15.1]),
+        "sim4": _row(True, None, 1.0, [24.0]),
+        "sim4_auto": _row(True, None, 1.1),
+    }
+
+
+def test_objective_is_zero_when_the_five_outcomes_hold():
+    f, terms = identify.objective(_paper())
+    assert f == 0.0 and set(terms) >= {"sim1.time", "sim3.crossing", "sim4_auto.deflection"}
+
+
+@pytest.mark.parametrize(
+    "name, row, term, expected",
+    [
+        ("sim1", _row(False, 4.0, 0.1, [3.9]), "sim1.time", 5.0),  # fails 6 s early
+        ("sim1", _row(False, 10.0, 0.1, [2.0]), "sim1.crossing", 7.5),  # not at a crossing
+        ("sim1", _row(True, None, 0.1, [12.0]), "sim1.time", 29.0),  # does not fail
+        ("sim1", _row(True, None, 0.1, [12.0]), "sim1.crossing", 2.0),
+        ("sim2", _row(False, 30.0, 0.3), "sim2.complete", 10.0),
+        ("sim2", _row(True, None, 0.75), "sim2.deflection", 0.5),
+        ("sim3", _row(False, 17.5, 1.2, [17.4]), "sim3.time", 1.5),
+        ("sim4", _row(True, None, 1.8), "sim4.deflection", 0.5),  # 1.8 against Sim 3's 1.2
+        ("sim4_auto", _row(False, 12.0, 0.5), "sim4_auto.complete", 28.0),
+    ],
+)
+def test_each_statement_has_its_smooth_term(name, row, term, expected):
+    rows = _paper()
+    rows[name] = row
+    f, terms = identify.objective(rows)
+    assert terms[term] == pytest.approx(expected)
+    assert f == pytest.approx(sum(terms.values())) and f >= expected
+
+
+def test_a_run_that_raised_dominates():
+    rows = _paper()
+    rows["sim2"] = {"outcome": "error", "reason": "boom"}
+    f, terms = identify.objective(rows)
+    assert terms == {"sim2.error": identify.ERROR_PENALTY} and f == identify.ERROR_PENALTY
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "jem_bringup.identify", *args],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+    )
+
+
+def test_short_search_logs_every_evaluation_and_resumes(tmp_path):
+    out = tmp_path / "search"
+    common = ["--out", str(out), "--end-time", "0.2", "--popsize", "2", "--workers", "1"]
+    common += ["--scenarios", str(SCENARIOS)]
+    first = _cli("search", "--budget", "2", *common)
+    assert first.returncode == 0, first.stderr
+    log = out / identify.EVALUATIONS_FILE
+    recs = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["id"] for r in recs] == ["g000c00", "g000c01"]
+    for r in recs:
+        assert set(r["rows"]) == set(identify.SCENARIOS)
+        assert all(row["outcome"] != "error" for row in r["rows"].values()), r["rows"]
+        assert r["f"] == pytest.approx(identify.objective(r["rows"])[0])
+        geometry.vector(r["x"])  # inside the box
+    assert "[2/2]" in first.stderr
+    # Resume with a larger budget: the two logged evaluations are replayed, one new runs.
+    second = _cli("search", "--budget", "3", *common)
+    assert second.returncode == 0, second.stderr
+    assert "2 evaluations in the log" in second.stderr
+    recs2 = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["id"] for r in recs2] == ["g000c00", "g000c01", "g001c00"]
+    assert recs2[:2] == recs
+    assert "[3/3]" in second.stderr and "[1/3]" not in second.stderr
+    best = json.loads((out / identify.BEST_FILE).read_text())
+    assert best["f"] == min(r["f"] for r in recs2)
+    # The same budget again: nothing left to run.
+    third = _cli("search", "--budget", "3", *common)
+    assert third.returncode == 0 and len(log.read_text().splitlines()) == 3
+    # Other settings in the same folder are refused.
+    other = _cli("search", "--budget", "3", *common, "--seed", "5")
+    assert other.returncode == 2 and len(other.stderr.strip().splitlines()) == 1
+
+
+def test_urdf_of_a_parameter_file_loads(tmp_path):
+    params = tmp_path / "p.json"
+    params.write_text(json.dumps({"params": {"z67_angle": 0.5, "boom_mass_split": 10.0}}))
+    urdf = tmp_path / "m.urdf"
+    res = _cli("urdf", "--params", str(params), "--out", str(urdf))
+    assert res.returncode == 0, res.stderr
+    model = load_model(urdf)
+    assert model.inertias[2].mass == pytest.approx(200.0)
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["search", "--out", "X", "--budget", "0"], ["--budget"]),
+        (["search", "--out", "X", "--budget", "2", "--end-time", "-1"], ["--end-time"]),
+        (["search", "--out", "X", "--budget", "2", "--scenarios", "nowhere"], ["--scenarios"]),
+        (["urdf", "--params", "missing.json", "--out", "m.urdf"], ["missing.json"]),
+        (["evaluate", "--out", "X", "--params", "BAD"], ["--params"]),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
+    (tmp_path / "BAD").write_text(json.dumps({"params": {"boom_split": 9.0}}))
+    args = [
+        a if a not in ("X", "BAD", "missing.json", "m.urdf") else str(tmp_path / a) for a in args
+    ]
+    res = _cli(*args)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(w in lines[0] for w in words), res.stderr
