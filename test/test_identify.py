@@ -149,3 +149,19 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and all(w in lines[0] for w in words), res.stderr
+
+
+def test_sensitivity_scan_writes_every_move(tmp_path):
+    out = tmp_path / "sens"
+    res = _cli(
+        "sensitivity", "--out", str(out), "--end-time", "0.05", "--steps", "0.5",
+        "--scenarios", str(SCENARIOS),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = json.loads((out / "sensitivity.json").read_text())
+    ids = {r["id"] for r in data["evaluations"]}
+    # Every parameter moved half its range down and up where that stays in the box.
+    for name, u in zip(geometry.NAMES, geometry.to_unit(geometry.nominal()), strict=True):
+        assert (f"{name}-0.5" in ids) == (u >= 0.5) and (f"{name}+0.5" in ids) == (u <= 0.5)
+    assert set(data["result"]["params"]) == set(geometry.NAMES)
+    assert "| boom_split |" in res.stdout

@@ -16,7 +16,7 @@ Commands::
     jem_identify search --out DIR --budget N [--end-time S] [--workers N]
     jem_identify evaluate --out DIR [--params FILE.json] [--end-time S]
     jem_identify urdf --params FILE.json --out FILE.urdf
-    jem_identify sensitivity --params FILE.json --out DIR [--points N]
+    jem_identify sensitivity --params FILE.json --out DIR [--steps F ...] [--end-time S]
 
 Exit codes: 0 done, 2 a bad argument or file, 1 an internal error.
 """
@@ -216,6 +216,22 @@ def objective(rows: Mapping[str, Mapping[str, Any]]) -> tuple[float, dict[str, f
         ratio = _max_deflection_deg(rows[name]) / sim3 if sim3 > 0 else math.inf
         terms[f"{name}.deflection"] = min(RATIO_CAP, max(0.0, ratio - 1.0))
     return float(sum(terms.values())), terms
+
+
+STATEMENTS: dict[str, tuple[str, ...]] = {
+    "sim1 fails near 10 s at a det A crossing": ("sim1.time", "sim1.crossing"),
+    "sim2 completes, deflection < 0.5 deg": ("sim2.complete", "sim2.deflection"),
+    "sim3 fails near 15 s at a det A crossing": ("sim3.time", "sim3.crossing"),
+    "sim4 completes, deflection <= sim3's": ("sim4.complete", "sim4.deflection"),
+    "sim4_auto completes, deflection <= sim3's": ("sim4_auto.complete", "sim4_auto.deflection"),
+}
+
+
+def outcomes(terms: Mapping[str, float]) -> dict[str, bool]:
+    """Which of the paper's five statements hold (all their terms zero)."""
+    if any(k.endswith(".error") for k in terms):
+        return {name: False for name in STATEMENTS}
+    return {name: all(terms[k] == 0.0 for k in keys) for name, keys in STATEMENTS.items()}
 
 
 def outcome_line(name: str, row: Mapping[str, Any]) -> str:
@@ -425,6 +441,67 @@ def search(
     return best
 
 
+def sensitivity(
+    x: Sequence[float],
+    out_dir: str | os.PathLike[str],
+    *,
+    steps: Sequence[float] = (0.1, 0.3),
+    scenario_dir: str | os.PathLike[str] = DEFAULT_SCENARIO_DIR,
+    end_time: float | None = None,
+    workers: int | None = 1,
+) -> dict[str, Any]:
+    """One parameter at a time: ``x`` moved by each of ``steps`` (fractions of the
+    parameter's range) down and up, the five runs of each; for every parameter, the
+    smallest move down and up at which one of the five statements flips against ``x``.
+
+    Writes ``DIR/sensitivity.json`` (every evaluation and the result) and returns it.
+    """
+    from jem_description import geometry
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    x = geometry.vector(x)
+    u0 = geometry.to_unit(x)
+    candidates: list[tuple[str, np.ndarray]] = [("base", x)]
+    for k, name in enumerate(geometry.NAMES):
+        for step in steps:
+            for sign in (-1, 1):
+                u = u0.copy()
+                u[k] = u0[k] + sign * step
+                if 0.0 <= u[k] <= 1.0:
+                    candidates.append(
+                        (f"{name}{'+' if sign > 0 else '-'}{step:g}", geometry.from_unit(u))
+                    )
+    recs = evaluate_many(candidates, scenario_dir=scenario_dir, end_time=end_time, workers=workers)
+    by_id = {r["id"]: r for r in recs}
+    base = outcomes(by_id["base"]["terms"])
+    result: dict[str, Any] = {"base": {"f": by_id["base"]["f"], "outcomes": base}, "params": {}}
+    for k, name in enumerate(geometry.NAMES):
+        entry: dict[str, Any] = {"value": float(x[k])}
+        for sign, side in ((-1, "down"), (1, "up")):
+            flip = None
+            for step in sorted(steps):
+                rec = by_id.get(f"{name}{'+' if sign > 0 else '-'}{step:g}")
+                if rec is None:
+                    continue  # outside the box
+                now = outcomes(rec["terms"])
+                changed = [s for s in STATEMENTS if now[s] != base[s]]
+                if changed:
+                    flip = {"step": step, "value": float(rec["x"][k]), "flips": changed}
+                    break
+            entry[side] = flip
+        entry["f"] = {  # the objective at each move, by its label ("-0.1", "+0.3")
+            label: by_id[f"{name}{label}"]["f"]
+            for label in (f"{c}{step:g}" for step in steps for c in "-+")
+            if f"{name}{label}" in by_id
+        }
+        result["params"][name] = entry
+    (out / "sensitivity.json").write_text(
+        json.dumps(_json_safe({"result": result, "evaluations": recs}), indent=1) + "\n"
+    )
+    return result
+
+
 # -- command line ----------------------------------------------------------------------------
 
 
@@ -465,7 +542,14 @@ def _parser() -> ArgumentParser:
     e = sub.add_parser("evaluate", help="run the five scenarios of one parameter vector")
     e.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
     e.add_argument("--out", required=True, help="folder: evaluation.json and the bags")
-    for sp in (s, e):
+    n = sub.add_parser("sensitivity", help="one-at-a-time scan around a parameter vector")
+    n.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
+    n.add_argument("--out", required=True, help="folder: sensitivity.json")
+    n.add_argument(
+        "--steps", type=float, nargs="+", default=[0.1, 0.3],
+        help="moves as fractions of each parameter's range (default 0.1 0.3)",
+    )  # fmt: skip
+    for sp in (s, e, n):
         sp.add_argument("--end-time", type=float, default=None, help="[s] (default: scenarios')")
         sp.add_argument("--scenarios", default=DEFAULT_SCENARIO_DIR, help="folder of sim1..")
         sp.add_argument("--workers", type=int, default=1, help="local engine workers")
@@ -523,6 +607,26 @@ def _run(argv: Sequence[str] | None) -> int:
             out(f"{PROG}: best f = {best['f']:.4f} ({best['id']}) -> {folder / BEST_FILE}")
         return 0
     x = _params_file(args.params)
+    if args.command == "sensitivity":
+        if not all(math.isfinite(v) and 0 < v <= 1 for v in args.steps):
+            raise UserError(f"--steps: each must be in (0, 1], got {args.steps}")
+        res = sensitivity(
+            x, folder, steps=args.steps, scenario_dir=args.scenarios,
+            end_time=args.end_time, workers=args.workers,
+        )  # fmt: skip
+        out(f"base f = {res['base']['f']:.4f}; statements: {res['base']['outcomes']}")
+        out("| parameter | value | flips down at | flips up at |")
+        out("|---|---|---|---|")
+        for name, entry in res["params"].items():
+            cells = []
+            for side in ("down", "up"):
+                flip = entry[side]
+                cells.append(
+                    "none within the scan" if flip is None
+                    else f"{flip['value']:.4g} (step {flip['step']:g}: {'; '.join(flip['flips'])})"
+                )  # fmt: skip
+            out(f"| {name} | {entry['value']:.4g} | {cells[0]} | {cells[1]} |")
+        return 0
     (rec,) = evaluate_many(
         [("eval", x)], scenario_dir=args.scenarios, end_time=args.end_time, workers=args.workers
     )
