@@ -38,6 +38,7 @@ CONSOLE_SCRIPTS = (
     "jem_hil_bridge",
     "jem_hil_target",
     "jem_sweep",
+    "jem_identify",
 )
 
 
