@@ -63,7 +63,7 @@ robustness: install
 
 # The identification of docs/identification.md: CMA-ES over the model's free parameters,
 # 5 scenario runs per evaluation on the sweep engine (1 worker). Resumable: rerun to go on.
-IDENTIFY_BUDGET ?= 200
+IDENTIFY_BUDGET ?= 480
 identify: install
 	$(BIN)/jem_identify search --out bags/identify --budget $(IDENTIFY_BUDGET) --end-time 25
 	$(BIN)/jem_identify evaluate --params bags/identify/best.json --out bags/identify/best
