@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from jem_bringup.sweep.engine import json_safe, read_jsonl
 from jem_msgs_py.cli_errors import ArgumentParser, UserError, check_output_dir, cli_main, out
 
 PROG = "jem_identify"
@@ -294,27 +295,7 @@ def evaluate_many(
 
 def read_log(path: Path) -> list[dict[str, Any]]:
     """The records of an evaluation log (a line torn by a kill is dropped)."""
-    if not path.is_file():
-        return []
-    recs = []
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if isinstance(rec, dict) and "id" in rec and "f" in rec:
-            recs.append(rec)
-    return recs
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    return value
+    return [r for r in read_jsonl(path) if "id" in r and "f" in r]
 
 
 def search(
@@ -386,7 +367,7 @@ def search(
 
         def record(rec: dict[str, Any]) -> None:
             nonlocal best, done, new
-            log.write(json.dumps(_json_safe(rec)) + "\n")
+            log.write(json.dumps(json_safe(rec)) + "\n")
             log.flush()
             logged[rec["id"]] = rec
             done += 1
@@ -497,7 +478,7 @@ def sensitivity(
         }
         result["params"][name] = entry
     (out / "sensitivity.json").write_text(
-        json.dumps(_json_safe({"result": result, "evaluations": recs}), indent=1) + "\n"
+        json.dumps(json_safe({"result": result, "evaluations": recs}), indent=1) + "\n"
     )
     return result
 
@@ -630,7 +611,7 @@ def _run(argv: Sequence[str] | None) -> int:
     (rec,) = evaluate_many(
         [("eval", x)], scenario_dir=args.scenarios, end_time=args.end_time, workers=args.workers
     )
-    (folder / "evaluation.json").write_text(json.dumps(_json_safe(rec), indent=1) + "\n")
+    (folder / "evaluation.json").write_text(json.dumps(json_safe(rec), indent=1) + "\n")
     for name in SCENARIOS:
         out(outcome_line(name, rec["rows"][name]))
     nonzero = {k: round(v, 4) for k, v in rec["terms"].items() if v > 0}

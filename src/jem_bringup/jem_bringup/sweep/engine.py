@@ -156,29 +156,36 @@ def run_samples(
 # -- a sweep into a folder --------------------------------------------------------------------
 
 
+def read_jsonl(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The JSON objects of a JSON-lines log, in order; a line torn by a kill is skipped
+    (its sample or evaluation runs again). No file: no records."""
+    p = Path(path)
+    if not p.is_file():
+        return []
+    records = []
+    for line in p.read_text(encoding="utf-8", errors="replace").splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(rec, dict):
+            records.append(rec)
+    return records
+
+
 def read_rows(out_dir: str | os.PathLike[str]) -> dict[str, Row]:
     """The finished rows of ``out_dir/rows.jsonl`` by id (a torn last line is ignored)."""
-    path = Path(out_dir) / ROWS_FILE
-    rows: dict[str, Row] = {}
-    if not path.is_file():
-        return rows
-    for line in path.read_text().splitlines():
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a kill: that sample runs again
-        if isinstance(row, dict) and "id" in row:
-            rows[str(row["id"])] = row
-    return rows
+    return {str(r["id"]): r for r in read_jsonl(Path(out_dir) / ROWS_FILE) if "id" in r}
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float as None (JSON has no NaN), nested too."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, list):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     return value
 
 
@@ -263,7 +270,7 @@ def sweep(
             rows_file.write("\n")  # end a line cut by a kill: the next row starts clean
 
         def record(row: Row) -> None:
-            rows_file.write(json.dumps(_json_safe(row)) + "\n")
+            rows_file.write(json.dumps(json_safe(row)) + "\n")
             rows_file.flush()  # a killed sweep keeps every finished row
             done[str(row["id"])] = row
             bar(row)
@@ -282,7 +289,7 @@ def write_table(rows: Iterable[Row], path: str | os.PathLike[str]) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = [_json_safe(r) for r in rows]
+    rows = [json_safe(r) for r in rows]
     names: list[str] = []
     for r in rows:
         names.extend(k for k in r if k not in names)
