@@ -19,11 +19,16 @@ Exit 0 when no node died, nothing was lost and no node grew by more than
 ``--max-growth-mb``; else 1 with the reasons. Figures are printed as JSON (and
 written to ``--json``); nothing is asserted about rates or latency.
 
-The controller runs a slow path with a soft tuning: on a loaded host its answers
-lag the realtime plant, and the shipped gains diverge with tens of ms of loop
-delay (docs/reliability.md); the soak measures the software, not the tuning.
+The controller runs the paper's Sim 2 (``params/scenarios/sim2.yaml``: vsc, the
+paper's gains, 1 m in 20 s, then holding the end point) by default, and the soak also
+fails if the controller detects a divergence or the plant enters its safe state: with
+these gains the run is a test of the loop's timing too (answers applied late add
+delay that the paper's D_mc on j6 does not tolerate for long). ``--gains soft``: a
+slow path with soft task gains that tolerate tens of ms of loop delay
+(docs/reliability.md), to measure the software alone on a loaded host.
 
-    python bench/soak.py [--minutes 10] [--sample-s 5] [--json soak.json] [--smoke]
+    python bench/soak.py [--minutes 10] [--gains paper|soft] [--sample-s 5]
+        [--json soak.json] [--smoke]
 
 ``--smoke``: 2 s of realtime, sampled every 0.25 s without warm-up (checks the soak
 works; its figures mean nothing, so memory growth, which is the nodes' start-up there,
@@ -44,13 +49,23 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_graph import BIN, PLANT_TOPICS, _bag_figures, _env, run_realtime_nodes
+from bench_graph import (
+    BIN,
+    PLANT_TOPICS,
+    SCENARIO,
+    _bag_figures,
+    _env,
+    _summary,
+    run_realtime_nodes,
+)
 
 from jem_msgs_py.bag import BagReader
 
 NODES = ("jem_recorder", "jem_controller", "jem_plant")  # start order: subscribers first
 SMOKE = {"minutes": 2.0 / 60.0, "sample_s": 0.25, "warmup_s": 0.0}  # what --smoke sets
-# Soft task gains and D_mc 1 (the shipped D_mc of 1000 N m s/rad on j6 is the
+# --gains paper: the scenario's gains, with the soak's own timeout and reader count.
+PAPER_OVERRIDES = {"state_timeout_ms": 500.0, "wait_for_subscribers": 1}
+# --gains soft: soft task gains and D_mc 1 (the shipped D_mc of 1000 N m s/rad on j6 is the
 # delay-sensitive term) with the paper's G_M: offline, G_M = 50 lets the j3 mode grow
 # by ~2.6x per 10 s until the run diverges at ~135 s; with 5000 the deflections stay
 # at their 1e-6 rad level.
@@ -86,26 +101,22 @@ def _slope_mb_per_min(samples: list[tuple[float, float]]) -> float | None:
     return float(np.polyfit(t, mb, 1)[0])
 
 
-def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
+def soak(seconds: float, sample_s: float, warmup_s: float, gains: str = "paper") -> dict:
     domain = random.SystemRandom().randrange(1, 200)
     env = _env(domain)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "soak"
         ctl_params = Path(tmp) / "controller.yaml"
-        ctl_params.write_text(
-            yaml.safe_dump({"jem_controller": {"ros__parameters": CONTROLLER_PARAMS}})
-        )
+        overrides = PAPER_OVERRIDES if gains == "paper" else CONTROLLER_PARAMS
+        ctl_params.write_text(yaml.safe_dump({"jem_controller": {"ros__parameters": overrides}}))
+        # A later --params-file overrides an earlier one, parameter by parameter.
+        ros = ["--ros-args", *(["--params-file", str(SCENARIO)] if gains == "paper" else [])]
         cmds = {
-            "jem_recorder": [str(BIN / "jem_recorder"), "--ros-args", "-p", f"output:={bag}"],
-            "jem_controller": [
-                str(BIN / "jem_controller"),
-                "--ros-args",
-                "--params-file",
-                str(ctl_params),
-            ],
+            "jem_recorder": [str(BIN / "jem_recorder"), *ros, "-p", f"output:={bag}"],
+            "jem_controller": [str(BIN / "jem_controller"), *ros, "--params-file", str(ctl_params)],
             "jem_plant": [
                 str(BIN / "jem_plant"),
-                "--ros-args",
+                *ros,
                 "-p",
                 "mode:=realtime",
                 "-p",
@@ -130,6 +141,8 @@ def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
         tails = {name: (Path(tmp) / f"{name}.log").read_text().splitlines()[-3:] for name in died}
         figures = _bag_figures(bag) if (bag / "metadata.yaml").exists() else {}
         health = _controller_health(bag) if figures else {}
+        # The controller's time starts at its first answer, up to ~1 ms after the plant's.
+        summary = _summary(bag, seconds - 5e-3) if figures and gains == "paper" else None
     plant_values = figures.get("plant", {})
     published = int(plant_values.get("states_published", 0))
     memory = {}
@@ -145,8 +158,17 @@ def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
     lost = {t: published - counts.get(t, 0) for t in PLANT_TOPICS} if plant_values else {}
     answered = int(health.get("answered", 0))
     efforts_in_bag = counts.get("/jem/effort_command", 0)
+    on_time = plant_values.get("on_time")
     return {
         "seconds": seconds,
+        "gains": gains,
+        "completed": None if summary is None else bool(summary["completed"]),
+        "diverged_at": None if summary is None else summary["diverged_at"],
+        "max_ee_pos_error_m": None if summary is None else summary["max_ee_pos_error_m"],
+        # Efforts the plant took before its next state went out (the last state has none).
+        "answered_in_cycle_fraction": (
+            int(on_time) / max(published - 1, 1) if on_time is not None else None
+        ),
         "memory": memory,
         "states_published": published,
         "bag_lost_states": lost,
@@ -164,6 +186,13 @@ def soak(seconds: float, sample_s: float, warmup_s: float) -> dict:
 def verdict(fig: dict, max_growth_mb: float) -> list[str]:
     """Reasons the soak failed (empty: passed)."""
     problems = [f"{name} died (exit {rc})" for name, rc in fig["died"].items()]
+    if fig["diverged_at"] is not None:
+        problems.append(f"the controller diverged at {fig['diverged_at']:.3f} s")
+    elif fig["completed"] is False:
+        problems.append("the run did not complete")
+    entries = int(fig["plant_counters"].get("safe_state_entries", 0))
+    if fig["gains"] == "paper" and entries:
+        problems.append(f"the plant entered its safe state {entries} times")
     problems += [
         f"{name} exited {rc} on SIGINT" for name, rc in fig["exit_codes"].items() if rc != 0
     ]
@@ -186,6 +215,12 @@ def verdict(fig: dict, max_growth_mb: float) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="soak length [min]")
+    ap.add_argument(
+        "--gains",
+        choices=("paper", "soft"),
+        default="paper",
+        help="paper: Sim 2's scenario (default); soft: a slow path, soft task gains",
+    )
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period [s]")
     ap.add_argument("--warmup-s", type=float, default=20.0, help="excluded from growth [s]")
     ap.add_argument("--max-growth-mb", type=float, default=None, help="per node [MB] (default 10)")
@@ -201,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.minutes <= 0 or args.sample_s <= 0:
         print("soak: --minutes and --sample-s must be positive", file=sys.stderr)
         return 2
-    fig = soak(args.minutes * 60.0, args.sample_s, args.warmup_s)
+    fig = soak(args.minutes * 60.0, args.sample_s, args.warmup_s, args.gains)
     max_growth_mb = args.max_growth_mb
     if max_growth_mb is None:
         max_growth_mb = math.inf if args.smoke else 10.0

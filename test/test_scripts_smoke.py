@@ -145,11 +145,57 @@ def test_bench_graph_cli_smoke_arguments(monkeypatch: pytest.MonkeyPatch, capsys
 
 @pytest.mark.ros
 def test_soak_smoke(tmp_path: Path, ros_domain: int) -> None:
+    # The soft tuning tolerates a loaded host: the run itself must pass.
     out = tmp_path / "soak.json"
-    _run(BENCH / "soak.py", "--smoke", "--json", str(out), env=ros_env(ros_domain))
+    args = ("--smoke", "--gains", "soft", "--json", str(out))
+    _run(BENCH / "soak.py", *args, env=ros_env(ros_domain))
     fig = json.loads(out.read_text())
     assert fig["problems"] == [] and fig["states_published"] > 0
     assert set(fig["memory"]) == {"jem_recorder", "jem_controller", "jem_plant"}
+    assert fig["gains"] == "soft" and fig["completed"] is None
+
+
+@pytest.mark.ros
+def test_soak_smoke_with_the_papers_gains(tmp_path: Path, ros_domain: int) -> None:
+    # With the paper's gains, 2 s of realtime on a busy host may diverge (exit 1, the soak
+    # then says why); what is checked is that the run's summary reached the verdict.
+    out = tmp_path / "soak.json"
+    cmd = [sys.executable, str(BENCH / "soak.py"), "--smoke", "--json", str(out)]
+    proc = subprocess.run(cmd, env=ros_env(ros_domain), capture_output=True, text=True)
+    fig = json.loads(out.read_text())
+    assert fig["gains"] == "paper" and isinstance(fig["completed"], bool)
+    assert 0.0 <= fig["answered_in_cycle_fraction"] <= 1.0
+    assert proc.returncode == (1 if fig["problems"] else 0), proc.stderr
+    if fig["diverged_at"] is not None:
+        assert f"the controller diverged at {fig['diverged_at']:.3f} s" in fig["problems"]
+
+
+def test_soak_verdict_fails_a_diverged_or_safe_state_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(BENCH))
+    import soak
+
+    fig = {
+        "gains": "paper",
+        "completed": True,
+        "diverged_at": None,
+        "died": {},
+        "exit_codes": {"jem_plant": 0},
+        "bag_lost_states": {"/jem/joint_states": 0},
+        "efforts_in_bag": 10,
+        "efforts_received_by_plant": 10,
+        "plant_counters": {"safe_state_entries": "0"},
+        "memory": {"jem_plant": {"growth_mb": 0.5}},
+    }
+    assert soak.verdict(fig, 5.0) == []
+    assert soak.verdict({**fig, "completed": False, "diverged_at": 3.25}, 5.0) == [
+        "the controller diverged at 3.250 s"
+    ]
+    assert soak.verdict({**fig, "plant_counters": {"safe_state_entries": "2"}}, 5.0) == [
+        "the plant entered its safe state 2 times"
+    ]
+    assert soak.verdict({**fig, "memory": {"jem_plant": {"growth_mb": 6.0}}}, 5.0) == [
+        "jem_plant grew 6.0 MB (> 5.0 MB)"
+    ]
 
 
 @pytest.mark.ros
