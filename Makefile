@@ -73,8 +73,9 @@ sweep-demo: install
 	$(BIN)/jem_sweep run params/sweeps/demo.yaml --out bags/sweep_demo
 	$(BIN)/jem_sweep report bags/sweep_demo
 
-# 10 minutes of plant, controller and recorder in realtime: memory growth per node,
-# lost messages, counters (bench/soak.py; not part of `make test`). SOAK_ARGS="--minutes 1".
+# 10 minutes of the paper's Sim 2, plant in realtime with controller and recorder: memory
+# growth per node, lost messages, counters, the run's outcome (bench/soak.py; not part of
+# `make test`). SOAK_ARGS="--minutes 1", SOAK_ARGS="--gains soft".
 soak: install
 	$(BIN)/python bench/soak.py --minutes 10 $(SOAK_ARGS)
 
