@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from jem_bringup import identify
@@ -165,3 +166,28 @@ def test_sensitivity_scan_writes_every_move(tmp_path):
         assert (f"{name}-0.5" in ids) == (u >= 0.5) and (f"{name}+0.5" in ids) == (u <= 0.5)
     assert set(data["result"]["params"]) == set(geometry.NAMES)
     assert "| boom_split |" in res.stdout
+
+
+MODELS = REPO / "params" / "models"
+
+
+@pytest.mark.parametrize("path", sorted(MODELS.glob("identified_*.json")), ids=lambda p: p.stem)
+def test_model_files_are_documented_vectors_inside_the_box(path):
+    """The identified models the docs cite: every parameter named, inside its bounds
+    (read_params refuses anything else), with where they came from."""
+    data = json.loads(path.read_text())
+    assert data["about"] and data["source"].startswith("jem_identify ")
+    assert set(data["params"]) == set(geometry.NAMES)
+    x = identify.read_params(path)
+    assert not np.allclose(x, geometry.nominal())
+
+
+def test_identified_model_fails_sim1_at_a_det_a_crossing_near_10_s():
+    """The one statement the best model meets in the search and at 40 s alike (docs/
+    identification.md): rmc diverges near 10 s, within 0.5 s of a det A sign change."""
+    x = identify.read_params(MODELS / "identified_g038c11.json")
+    sample = {"id": "sim1", "scenario": str(SCENARIOS / "sim1.yaml"), "end_time": 12.0}
+    row = identify.scenario_task({**sample, "model": list(x)})
+    assert row["outcome"] == "diverged", row.get("reason")
+    assert 10.0 < row["diverged_at"] < 11.0
+    assert any(0.0 < row["diverged_at"] - c < 0.5 for c in row["det_a_crossings_s"]), row

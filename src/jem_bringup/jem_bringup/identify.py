@@ -29,7 +29,8 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +89,37 @@ def status_measures(samples: Any) -> dict[str, Any]:
     }
 
 
+@contextmanager
+def model_urdf(x: Sequence[float]) -> Iterator[Path]:
+    """The URDF of parameter vector ``x`` as a temporary file, removed on exit.
+
+    Raises:
+        ValueError: ``x`` is outside the box or of the wrong length.
+    """
+    from jem_description import geometry
+
+    with tempfile.TemporaryDirectory(prefix="jem_identify_") as tmp:
+        urdf = Path(tmp) / "model.urdf"
+        urdf.write_text(geometry.urdf_text(x))
+        yield urdf
+
+
+def with_model(
+    sample: Mapping[str, Any], urdf: str | os.PathLike[str], null_space: str = NULL_SPACE
+) -> dict[str, Any]:
+    """``sample`` (an engine sample, or ``{"scenario": FILE}``) with ``urdf`` as both nodes'
+    ``urdf_path`` (the plant and the controller compute with the same model) and the laws
+    in ``null_space``."""
+    sample = dict(sample)
+    sample["plant"] = {**(sample.get("plant") or {}), "urdf_path": str(urdf)}
+    sample["controller"] = {
+        **(sample.get("controller") or {}),
+        "urdf_path": str(urdf),
+        "null_space": null_space,
+    }
+    return sample
+
+
 def scenario_task(sample: Mapping[str, Any]) -> dict[str, Any]:
     """The engine's task: one scenario of one parameter vector (``sample["model"]``).
 
@@ -95,24 +127,15 @@ def scenario_task(sample: Mapping[str, Any]) -> dict[str, Any]:
     JSON-able dict) and set as both nodes' ``urdf_path``; the laws get ``null_space``.
     """
     from jem_bringup.sweep.sample import run_sample
-    from jem_description import geometry
 
     sample = dict(sample)
     x = sample.pop("model")
     null_space = sample.pop("null_space", NULL_SPACE)
-    with tempfile.TemporaryDirectory(prefix="jem_identify_") as tmp:
-        urdf = Path(tmp) / "model.urdf"
-        try:
-            urdf.write_text(geometry.urdf_text(x))
-        except ValueError as exc:
-            return {"id": str(sample.get("id", "")), "outcome": "error", "reason": str(exc)}
-        sample["plant"] = {**(sample.get("plant") or {}), "urdf_path": str(urdf)}
-        sample["controller"] = {
-            **(sample.get("controller") or {}),
-            "urdf_path": str(urdf),
-            "null_space": null_space,
-        }
-        return run_sample(sample, measures=status_measures)
+    try:
+        with model_urdf(x) as urdf:
+            return run_sample(with_model(sample, urdf, null_space), measures=status_measures)
+    except ValueError as exc:  # the vector (run_sample records its own failures)
+        return {"id": str(sample.get("id", "")), "outcome": "error", "reason": str(exc)}
 
 
 def samples_of(
@@ -121,18 +144,23 @@ def samples_of(
     scenario_dir: str | os.PathLike[str],
     end_time: float | None,
     null_space: str = NULL_SPACE,
+    bag_dir: str | os.PathLike[str] | None = None,
 ) -> list[dict[str, Any]]:
-    """The five engine samples of one evaluation (ids ``EVAL/SCENARIO``)."""
-    return [
-        {
+    """The five engine samples of one evaluation (ids ``EVAL/SCENARIO``); with ``bag_dir``
+    each run writes its bag and ``summary.json`` to ``bag_dir/SCENARIO``."""
+    samples: list[dict[str, Any]] = []
+    for name in SCENARIOS:
+        sample: dict[str, Any] = {
             "id": f"{eval_id}/{name}",
             "scenario": str(Path(scenario_dir) / f"{name}.yaml"),
             "end_time": end_time,
             "model": [float(v) for v in x],
             "null_space": null_space,
         }
-        for name in SCENARIOS
-    ]
+        if bag_dir is not None:
+            sample["bag"] = str(Path(bag_dir) / name)
+        samples.append(sample)
+    return samples
 
 
 # -- the objective ---------------------------------------------------------------------------
@@ -257,17 +285,25 @@ def evaluate_many(
     workers: int | None = None,
     address: str | None = None,
     on_eval: Callable[[dict[str, Any]], None] | None = None,
+    bag_dir: str | os.PathLike[str] | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate ``(eval_id, x)`` pairs through the sweep engine; one record per candidate.
 
     A record: ``id``, ``x`` (the parameter vector), ``params`` (by name), ``f`` and
     ``terms`` (:func:`objective`), ``rows`` (the five rows, by scenario). ``on_eval`` sees
-    each record as soon as its five runs are back.
+    each record as soon as its five runs are back. With ``bag_dir`` every run also writes
+    its bag to ``bag_dir/EVAL_ID/SCENARIO`` (without it, no file: the search's way).
     """
     from jem_bringup.sweep import run_samples
     from jem_description import geometry
 
-    samples = [s for eid, x in candidates for s in samples_of(eid, x, scenario_dir, end_time)]
+    samples = [
+        s
+        for eid, x in candidates
+        for s in samples_of(
+            eid, x, scenario_dir, end_time, bag_dir=None if bag_dir is None else Path(bag_dir) / eid
+        )
+    ]
     xs = {eid: [float(v) for v in x] for eid, x in candidates}
     pending: dict[str, dict[str, Any]] = {eid: {} for eid, _ in candidates}
     records: dict[str, dict[str, Any]] = {}
@@ -486,8 +522,13 @@ def sensitivity(
 # -- command line ----------------------------------------------------------------------------
 
 
-def _params_file(path: str | None) -> np.ndarray:
-    """The parameter vector of a JSON file (``{"params": {...}}`` or ``{name: value}``)."""
+def read_params(path: str | os.PathLike[str] | None) -> np.ndarray:
+    """The parameter vector of a JSON file (``{"params": {...}}`` or ``{name: value}``; the
+    shipped model for None), as ``jem_identify evaluate --params`` reads it.
+
+    Raises:
+        UserError: the file is missing, not JSON, or a value is unknown or out of its bounds.
+    """
     from jem_description import geometry
     from jem_msgs_py.cli_errors import read_text
 
@@ -556,7 +597,7 @@ def _run(argv: Sequence[str] | None) -> int:
     if args.command == "urdf":
         from jem_description import geometry
 
-        x = _params_file(args.params)
+        x = read_params(args.params)
         path = Path(args.out)
         if path.is_dir():
             raise UserError(f"--out {path}: is a folder, expected a file name")
@@ -587,7 +628,7 @@ def _run(argv: Sequence[str] | None) -> int:
         if best is not None:
             out(f"{PROG}: best f = {best['f']:.4f} ({best['id']}) -> {folder / BEST_FILE}")
         return 0
-    x = _params_file(args.params)
+    x = read_params(args.params)
     if args.command == "sensitivity":
         if not all(math.isfinite(v) and 0 < v <= 1 for v in args.steps):
             raise UserError(f"--steps: each must be in (0, 1], got {args.steps}")
