@@ -179,6 +179,41 @@ def test_reproduce_smoke(tmp_path: Path) -> None:
         assert re.search(rf"^\| {name} \| \w+ \| completes \|", out, re.M), out
 
 
+def test_reproduce_on_a_parameter_file_smoke(tmp_path: Path) -> None:
+    """--params: the identified model's five runs, bags and figures under the label."""
+    figures, bags = tmp_path / "figures", tmp_path / "bags"
+    model = REPO_ROOT / "params" / "models" / "identified_g038c11.json"
+    args = ["--params", str(model), "--label", "ident", "--end-time", "0.05"]
+    out = _run(STUDY / "reproduce.py", *args, "--bags", str(bags), "--figures", str(figures)).stdout
+    assert sorted(p.name for p in figures.iterdir()) == [
+        "fig4_ident_sim1_vs_sim2.png",
+        "fig5_ident_sim3_vs_sim4.png",
+        "fig5_ident_sim3_vs_sim4_auto.png",
+    ]
+    for name in ("sim1", "sim2", "sim3", "sim4", "sim4_auto"):
+        summary = json.loads((bags / "ident" / name / "summary.json").read_text())
+        assert summary["sim_time_s"] == pytest.approx(0.05)
+        assert list((bags / "ident" / name).glob("*.mcap")), name
+        assert re.search(rf"^\| {name} \| \w+ \| completes \|", out, re.M), out
+    assert "laws in restricted_printed; objective f = " in out, out
+    # 0.05 s of each run: every run completes, so only the "completes" statements hold.
+    assert "- sim2 completes, deflection < 0.5 deg: holds" in out, out
+    assert "- sim1 fails near 10 s at a det A crossing: does not hold" in out, out
+
+
+def test_reproduce_refuses_a_bad_parameter_file(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"params": {"boom_split": 9.0}}))
+    res = subprocess.run(
+        [sys.executable, str(STUDY / "reproduce.py"), "--params", str(bad)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert res.returncode == 2 and "boom_split" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
 def test_singularity_study_smoke(tmp_path: Path) -> None:
     fig = tmp_path / "study.png"
     args = ["--end-time", "0.05", "--sample-every", "10", "--sims", "2,4", "--quiet"]
@@ -225,7 +260,21 @@ def test_mcc_study_smoke() -> None:
     out = _run(STUDY / "mcc_study.py", *args).stdout
     assert "scenario: sim4.yaml, 0.05 s" in out, out
     assert re.search(rf"over the run: median {NUMBER}", out), out
-    assert re.search(r"^ +0 - +5 s +\d+\.\d{3} +\d+\.\d{3}$", out, re.M), out
+    window = r"^ +0 - +5 s +\d+\.\d{3} +\d+\.\d{3} +0 +[-+.e\d]+ +[-+.e\d]+ +[-+.e\d]+$"
+    assert re.search(window, out, re.M), out
+
+
+def test_mcc_study_on_a_parameter_file_smoke() -> None:
+    """--params: the identified model, restricted_printed; its own line and the windows."""
+    model = REPO_ROOT / "params" / "models" / "identified_g038c11.json"
+    args = ["--params", str(model), "--end-time", "0.05", "--sample-every", "10"]
+    out = _run(STUDY / "mcc_study.py", *args).stdout
+    assert "scenario: sim4.yaml, 0.05 s" in out, out
+    assert f"model: {model}, null_space restricted_printed" in out, out
+    assert re.search(rf"over the run: median {NUMBER}", out), out
+    window = r"^ +0 - +5 s +\d+\.\d{3} +\d+\.\d{3} +0 +[-+.e\d]+ +[-+.e\d]+ +[-+.e\d]+$"
+    assert re.search(window, out, re.M), out
+    assert re.search(rf"^last sample 0.04 s: det A {NUMBER}", out, re.M), out
 
 
 def test_foxglove_layout_is_the_committed_one(tmp_path: Path) -> None:

@@ -16,10 +16,15 @@ without ROS or bag (the braked arm, the configured backends), and samples every
   |d/dt p_m,yz - W_m^ref| against |W_m^ref| (eq. (20));
 - the deflections of j2, j3 (motor side held at q0) in 5 s windows, to show where they grow.
 
+``--params FILE`` runs the model of a parameter file (the format ``jem_identify evaluate
+--params`` reads) with the laws in ``restricted_printed``, as the identification runs it
+(:func:`jem_bringup.identify.model_urdf` and :func:`~jem_bringup.identify.with_model`).
+
 Run::
 
     python docs/scripts/mcc_study.py                                  # Sim 4
     python docs/scripts/mcc_study.py --scenario params/scenarios/sim3.yaml  # the vsc baseline
+    python docs/scripts/mcc_study.py --params params/models/identified_g038c11.json
 """
 
 from __future__ import annotations
@@ -31,13 +36,17 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from jem_bringup import identify
 from jem_bringup.runner.plant_setup import plant_setup
-from jem_bringup.runner.scenario import load_scenario
+from jem_bringup.runner.scenario import Scenario, load_scenario
+from jem_bringup.sweep.sample import sample_scenario
 from jem_controller.controller import Controller
 from jem_controller.controller_params import build_config, resolve_values
 from jem_controller.quantities import QuantityEvaluator
 from jem_description.model import Q0
 from jem_dynamics_sim.brakes import BrakedArm
+from jem_msgs_py import status as st
+from jem_msgs_py.cli_errors import UserError
 from jem_msgs_py.params import ParamError
 from jem_msgs_py.status import Mode
 
@@ -46,9 +55,8 @@ BASE_JOINT = 6  # j6: its z axis is z6, the mini-arm base frame's z_b
 TIP_JOINT = 3  # j3: its frame carries the mini arm's root j4 (moves with the flexible joints only)
 
 
-def run(scenario_path: Path, end_time: float, every: int) -> dict[str, np.ndarray]:
+def run(scenario: Scenario, end_time: float, every: int) -> dict[str, np.ndarray]:
     """Closed loop of the scenario; samples at every ``every``-th step (and its neighbours)."""
-    scenario = load_scenario(scenario_path)
     setup = plant_setup(scenario.plant)
     config = build_config(resolve_values(scenario.controller))
     plant = BrakedArm(setup.model, setup.config.plant, setup.config.q0)
@@ -70,7 +78,7 @@ def run(scenario_path: Path, end_time: float, every: int) -> dict[str, np.ndarra
         if out.switched and ctrl.mode == Mode.MCC:
             hold = np.array(ctrl.events[-1].momentum_hold)
         if pending is not None:
-            pt, pq, pv, pmode, pprev, phold = pending
+            pt, pq, pv, pmode, pprev, phold, pstatus = pending
             qdd = (v - pprev) / (2.0 * dt)  # central difference at the sampled step
             Q = evaluator.evaluate(pq, pv)
             pin.forwardKinematics(setup.model, data, pq)
@@ -80,6 +88,9 @@ def run(scenario_path: Path, end_time: float, every: int) -> dict[str, np.ndarra
             inertia = Q.H_m @ qdd[3:]
             p_rate = Q.H_bm @ qdd[3:] + Q.dH_bm_qd  # d/dt p_m [N]
             w_ref = config.gains.G_m * (phold[1:] - Q.p_m[1:])  # (20) [N]
+            # What the restricted vsc inverts: sigma_min of H_Mm N_J (zero where det A = 0).
+            n_j = np.eye(9) - np.linalg.pinv(Q.J_m) @ Q.J_m
+            sigma_hn = np.linalg.svd(Q.H_Mm @ n_j, compute_uv=False)[-1]
             rows.append(
                 [
                     pt,
@@ -92,11 +103,14 @@ def run(scenario_path: Path, end_time: float, every: int) -> dict[str, np.ndarra
                     float(np.linalg.norm(inertia)),
                     float(np.linalg.norm(p_rate[1:] - w_ref)),
                     float(np.linalg.norm(w_ref)),
+                    float(pstatus[st.DET_A]),
+                    float(pstatus[st.TAU_MAX_ABS]),
+                    float(sigma_hn),
                 ]
             )
             pending = None
         if k % every == 0 and k > 0:
-            pending = (t, q, v, int(ctrl.mode), prev_v, hold.copy())
+            pending = (t, q, v, int(ctrl.mode), prev_v, hold.copy(), out.status.copy())
         prev_v = v
         if out.diverged is not None:
             print(f"diverged: {out.diverged}")
@@ -106,7 +120,7 @@ def run(scenario_path: Path, end_time: float, every: int) -> dict[str, np.ndarra
         plant.step(setup.applied_tau(out.tau))
     cols = ["t", "mode", "px", "py", "pz", "pbx", "pby", "pbz", "ptx", "pty", "ptz"]
     cols += ["d1", "d2", "d3"]
-    cols += ["neg", "inert", "rate_err", "w_ref"]
+    cols += ["neg", "inert", "rate_err", "w_ref", "det_a", "tau_max", "sigma_hn"]
     arr = np.array(rows) if rows else np.zeros((0, len(cols)))
     return {c: arr[:, i] for i, c in enumerate(cols)} | {"events": ctrl.events}
 
@@ -140,14 +154,27 @@ def report(s: dict[str, np.ndarray]) -> None:
         )
     ratio_all = s["neg"] / np.maximum(s["inert"], 1e-300)
     print(f"|H_Mm^T qdd_M| / |H_m qdd_m| over the run: median {np.median(ratio_all):.3g}")
-    print("max |deflection| [deg] per 5 s window:   j2      j3")
+    print(
+        "per 5 s window: max |deflection| [deg] j2, j3; det A sign changes; min |det A|;"
+        " min sigma(H_Mm N_J) [kg m^2]; max |tau| [N m]"
+    )
+    print("   window [s]           j2      j3  flips   min |det A|  min sigma    max |tau|")
     for lo in np.arange(0.0, t.max() if len(t) else 0.0, 5.0):
         w = (t >= lo) & (t < lo + 5.0)
         if w.any():
+            sign = np.sign(s["det_a"][w])
+            flips = int(np.count_nonzero(sign[1:] * sign[:-1] < 0))
             print(
-                f"  {lo:4.0f} - {lo + 5:4.0f} s {np.abs(s['d2'][w]).max():16.3f} "
-                f"{np.abs(s['d3'][w]).max():7.3f}"
+                f"  {lo:4.0f} - {lo + 5:4.0f} s {np.abs(s['d2'][w]).max():10.3f} "
+                f"{np.abs(s['d3'][w]).max():7.3f} {flips:6d} {np.abs(s['det_a'][w]).min():13.4g}"
+                f" {s['sigma_hn'][w].min():10.4g} {s['tau_max'][w].max():12.4g}"
             )
+    if len(t):
+        k = len(t) - 1
+        print(
+            f"last sample {t[k]:.2f} s: det A {s['det_a'][k]:.4g}, sigma(H_Mm N_J)"
+            f" {s['sigma_hn'][k]:.4g}, |tau| {s['tau_max'][k]:.4g}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -155,16 +182,30 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", type=Path, default=ROOT / "params" / "scenarios" / "sim4.yaml")
     p.add_argument("--end-time", type=float, default=40.0, help="simulated time [s]")
     p.add_argument("--sample-every", type=int, default=10, help="steps between samples")
+    p.add_argument(
+        "--params",
+        default=None,
+        help="JSON of model parameters (jem_identify's format): that model, restricted_printed",
+    )
     a = p.parse_args(argv)
     if a.sample_every < 1 or a.end_time <= 0.0:
         print("mcc_study: --sample-every must be >= 1 and --end-time > 0", file=sys.stderr)
         return 2
     try:
-        samples = run(a.scenario, a.end_time, a.sample_every)
-    except (OSError, ParamError, ValueError) as exc:
+        if a.params is None:
+            samples = run(load_scenario(a.scenario), a.end_time, a.sample_every)
+            model = "shipped model, null_space as in the scenario"
+        else:
+            x = identify.read_params(a.params)
+            with identify.model_urdf(x) as urdf:
+                sample = identify.with_model({"scenario": str(a.scenario)}, urdf)
+                samples = run(sample_scenario(sample), a.end_time, a.sample_every)
+            model = f"{a.params}, null_space {identify.NULL_SPACE}"
+    except (OSError, ParamError, ValueError, UserError) as exc:
         print(f"mcc_study: {exc}", file=sys.stderr)
         return 2
     print(f"scenario: {a.scenario.name}, {a.end_time:g} s, a sample every {a.sample_every} steps")
+    print(f"model: {model}")
     report(samples)
     return 0
 
