@@ -277,6 +277,19 @@ def test_mcc_study_on_a_parameter_file_smoke() -> None:
     assert re.search(rf"^last sample 0.04 s: det A {NUMBER}", out, re.M), out
 
 
+def test_mcc_study_tau_limit_lets_the_run_go_on_to_the_plant_bound() -> None:
+    """--tau-limit: the restricted Sim 2 (shipped model) diverges at 0.023 s on the 100 N m
+    check; lifted, it runs on until the plant refuses an effort beyond 10 kN m."""
+    args = ["--scenario", str(REPO_ROOT / "params" / "scenarios" / "sim2_restricted.yaml")]
+    args += ["--end-time", "0.1"]
+    checked = _run(STUDY / "mcc_study.py", *args).stdout
+    assert re.search(r"^diverged: t=0\.0\d\d s: torque", checked, re.M), checked
+    lifted = _run(STUDY / "mcc_study.py", *args, "--tau-limit", "1e6").stdout
+    assert "diverged:" not in lifted, lifted
+    assert re.search(r"^plant refuses the effort at 0\.0\d\d s: effort of joint", lifted, re.M)
+    assert re.search(r"^det A sign changes \(sampled\) \[s\]: ", lifted, re.M), lifted
+
+
 def test_foxglove_layout_is_the_committed_one(tmp_path: Path) -> None:
     """The layout script writes the file the README points to, with the panels it names."""
     out = tmp_path / "layout.json"

@@ -25,6 +25,8 @@ Run::
     python docs/scripts/mcc_study.py                                  # Sim 4
     python docs/scripts/mcc_study.py --scenario params/scenarios/sim3.yaml  # the vsc baseline
     python docs/scripts/mcc_study.py --params params/models/identified_g038c11.json
+    python docs/scripts/mcc_study.py --params params/models/identified_g038c11.json \\
+        --tau-limit 1e6 --sample-every 1     # past the check, to the plant's effort bound
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ import pinocchio as pin
 
 from jem_bringup import identify
 from jem_bringup.runner.plant_setup import plant_setup
-from jem_bringup.runner.scenario import Scenario, load_scenario
+from jem_bringup.runner.scenario import Scenario
 from jem_bringup.sweep.sample import sample_scenario
 from jem_controller.controller import Controller
 from jem_controller.controller_params import build_config, resolve_values
@@ -47,6 +49,7 @@ from jem_description.model import Q0
 from jem_dynamics_sim.brakes import BrakedArm
 from jem_msgs_py import status as st
 from jem_msgs_py.cli_errors import UserError
+from jem_msgs_py.convert import ConversionError
 from jem_msgs_py.params import ParamError
 from jem_msgs_py.status import Mode
 
@@ -117,7 +120,11 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, np.ndarray
             break
         if k + 1 == n:
             break
-        plant.step(setup.applied_tau(out.tau))
+        try:
+            plant.step(setup.applied_tau(out.tau))
+        except ConversionError as exc:  # beyond the plant's bound (with --tau-limit lifted)
+            print(f"plant refuses the effort at {t:.3f} s: {exc}")
+            break
     cols = ["t", "mode", "px", "py", "pz", "pbx", "pby", "pbz", "ptx", "pty", "ptz"]
     cols += ["d1", "d2", "d3"]
     cols += ["neg", "inert", "rate_err", "w_ref", "det_a", "tau_max", "sigma_hn"]
@@ -169,6 +176,9 @@ def report(s: dict[str, np.ndarray]) -> None:
                 f"{np.abs(s['d3'][w]).max():7.3f} {flips:6d} {np.abs(s['det_a'][w]).min():13.4g}"
                 f" {s['sigma_hn'][w].min():10.4g} {s['tau_max'][w].max():12.4g}"
             )
+    sign = np.sign(s["det_a"])
+    flips = t[1:][sign[1:] * sign[:-1] < 0]
+    print("det A sign changes (sampled) [s]: " + (", ".join(f"{f:.3f}" for f in flips) or "none"))
     if len(t):
         k = len(t) - 1
         print(
@@ -187,18 +197,31 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="JSON of model parameters (jem_identify's format): that model, restricted_printed",
     )
+    p.add_argument(
+        "--tau-limit",
+        type=float,
+        default=None,
+        help="the divergence check's torque limit [N m] (default: the scenario's); a large"
+        " one lets the run go on to the plant's effort bound",
+    )
     a = p.parse_args(argv)
     if a.sample_every < 1 or a.end_time <= 0.0:
         print("mcc_study: --sample-every must be >= 1 and --end-time > 0", file=sys.stderr)
         return 2
+    if a.tau_limit is not None and not a.tau_limit > 0.0:
+        print("mcc_study: --tau-limit must be > 0", file=sys.stderr)
+        return 2
+    base = {"scenario": str(a.scenario)}
+    if a.tau_limit is not None:
+        base["controller"] = {"divergence.tau_limit": a.tau_limit}
     try:
         if a.params is None:
-            samples = run(load_scenario(a.scenario), a.end_time, a.sample_every)
+            samples = run(sample_scenario(base), a.end_time, a.sample_every)
             model = "shipped model, null_space as in the scenario"
         else:
             x = identify.read_params(a.params)
             with identify.model_urdf(x) as urdf:
-                sample = identify.with_model({"scenario": str(a.scenario)}, urdf)
+                sample = identify.with_model(base, urdf)
                 samples = run(sample_scenario(sample), a.end_time, a.sample_every)
             model = f"{a.params}, null_space {identify.NULL_SPACE}"
     except (OSError, ParamError, ValueError, UserError) as exc:
