@@ -152,6 +152,21 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     assert len(lines) == 1 and all(w in lines[0] for w in words), res.stderr
 
 
+def test_evaluate_writes_its_record_and_a_bag_per_scenario(tmp_path):
+    out = tmp_path / "best"
+    res = _cli("evaluate", "--out", str(out), "--end-time", "0.05", "--scenarios", str(SCENARIOS))
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((out / "evaluation.json").read_text())
+    assert set(rec["rows"]) == set(identify.SCENARIOS) and "f =" in res.stdout
+    for name in identify.SCENARIOS:
+        summary = json.loads((out / name / "summary.json").read_text())
+        # The bag's summary is the run the record scored (the shipped model in
+        # restricted_printed: Sim 1 diverges at 0.024 s, the others run the 0.05 s).
+        assert summary["scenario"] == name and 0.0 < summary["sim_time_s"] <= 0.05
+        assert summary["sim_time_s"] == rec["rows"][name]["sim_time_s"]
+        assert (out / name / "metadata.yaml").is_file()
+
+
 def test_sensitivity_scan_writes_every_move(tmp_path):
     out = tmp_path / "sens"
     res = _cli(

@@ -330,6 +330,7 @@ def test_mcc_study_tau_limit_lets_the_run_go_on_to_the_plant_bound() -> None:
     args += ["--end-time", "0.1"]
     checked = _run(STUDY / "mcc_study.py", *args).stdout
     assert re.search(r"^diverged: t=0\.0\d\d s: torque", checked, re.M), checked
+    assert checked.index("model:") < checked.index("diverged:"), checked  # after the header
     lifted = _run(STUDY / "mcc_study.py", *args, "--tau-limit", "1e6").stdout
     assert "diverged:" not in lifted, lifted
     assert re.search(r"^plant refuses the effort at 0\.0\d\d s: effort of joint", lifted, re.M)

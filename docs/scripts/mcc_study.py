@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -58,8 +59,12 @@ BASE_JOINT = 6  # j6: its z axis is z6, the mini-arm base frame's z_b
 TIP_JOINT = 3  # j3: its frame carries the mini arm's root j4 (moves with the flexible joints only)
 
 
-def run(scenario: Scenario, end_time: float, every: int) -> dict[str, np.ndarray]:
-    """Closed loop of the scenario; samples at every ``every``-th step (and its neighbours)."""
+def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
+    """Closed loop of the scenario; samples at every ``every``-th step (and its neighbours).
+
+    Returns the sample columns, the controller's ``events`` and ``end``: how the run
+    stopped early (a divergence, an effort the plant refused), or None.
+    """
     setup = plant_setup(scenario.plant)
     config = build_config(resolve_values(scenario.controller))
     plant = BrakedArm(setup.model, setup.config.plant, setup.config.q0)
@@ -68,6 +73,7 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, np.ndarray
     dt = setup.dt_ns * 1e-9
     n = min(setup.n_states, round(end_time / dt) + 1)
     ctrl = None
+    end: str | None = None
     rows: list[list[float]] = []
     hold = np.full(3, np.nan)
     prev_v = None
@@ -116,20 +122,20 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, np.ndarray
             pending = (t, q, v, int(ctrl.mode), prev_v, hold.copy(), out.status.copy())
         prev_v = v
         if out.diverged is not None:
-            print(f"diverged: {out.diverged}")
+            end = f"diverged: {out.diverged}"
             break
         if k + 1 == n:
             break
         try:
             plant.step(setup.applied_tau(out.tau))
         except ConversionError as exc:  # beyond the plant's bound (with --tau-limit lifted)
-            print(f"plant refuses the effort at {t:.3f} s: {exc}")
+            end = f"plant refuses the effort at {t:.3f} s: {exc}"
             break
     cols = ["t", "mode", "px", "py", "pz", "pbx", "pby", "pbz", "ptx", "pty", "ptz"]
     cols += ["d1", "d2", "d3"]
     cols += ["neg", "inert", "rate_err", "w_ref", "det_a", "tau_max", "sigma_hn"]
     arr = np.array(rows) if rows else np.zeros((0, len(cols)))
-    return {c: arr[:, i] for i, c in enumerate(cols)} | {"events": ctrl.events}
+    return {c: arr[:, i] for i, c in enumerate(cols)} | {"events": ctrl.events, "end": end}
 
 
 def report(s: dict[str, np.ndarray]) -> None:
@@ -229,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(f"scenario: {a.scenario.name}, {a.end_time:g} s, a sample every {a.sample_every} steps")
     print(f"model: {model}")
+    if samples["end"] is not None:
+        print(samples["end"])
     report(samples)
     return 0
 

@@ -563,7 +563,11 @@ def _parser() -> ArgumentParser:
     s.add_argument("--sigma0", type=float, default=0.25, help="initial step, normalised box")
     e = sub.add_parser("evaluate", help="run the five scenarios of one parameter vector")
     e.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
-    e.add_argument("--out", required=True, help="folder: evaluation.json and the bags")
+    e.add_argument(
+        "--out",
+        required=True,
+        help="folder: evaluation.json and a bag per scenario (FOLDER/sim1, ...)",
+    )
     n = sub.add_parser("sensitivity", help="one-at-a-time scan around a parameter vector")
     n.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
     n.add_argument("--out", required=True, help="folder: sensitivity.json")
@@ -649,8 +653,13 @@ def _run(argv: Sequence[str] | None) -> int:
                 )  # fmt: skip
             out(f"| {name} | {entry['value']:.4g} | {cells[0]} | {cells[1]} |")
         return 0
+    # The record's id is the folder's name, so the bags land in FOLDER/SCENARIO.
     (rec,) = evaluate_many(
-        [("eval", x)], scenario_dir=args.scenarios, end_time=args.end_time, workers=args.workers
+        [(folder.name, x)],
+        scenario_dir=args.scenarios,
+        end_time=args.end_time,
+        workers=args.workers,
+        bag_dir=folder.parent,
     )
     (folder / "evaluation.json").write_text(json.dumps(json_safe(rec), indent=1) + "\n")
     for name in SCENARIOS:
