@@ -237,6 +237,34 @@ def test_rate_schedule_many_is_one_by_one() -> None:
         assert expected.sum() > 1
 
 
+def test_rate_schedule_would_be_due_is_due_without_advancing() -> None:
+    """The recorder's look at a stamp before parsing: the answer due() gives, no side effect."""
+    from jem_msgs_py.transforms import RateSchedule
+
+    rng = np.random.default_rng(8)
+    for rate in (100.0, 30.0, 0.0):
+        stamps = np.cumsum(rng.integers(1, 4_000_000, size=2000)).astype(np.int64)
+        peeked, plain = RateSchedule(rate), RateSchedule(rate)
+        for s in stamps:
+            look = peeked.would_be_due(int(s))
+            assert look == peeked.would_be_due(int(s))  # looking twice changes nothing
+            assert peeked.due(int(s)) == look == plain.due(int(s))
+
+
+def test_joint_state_stamp_is_the_read_stamp() -> None:
+    from rclpy.serialization import serialize_message
+
+    from jem_msgs_py.convert import make_joint_state
+    from jem_msgs_py.state_cdr import JointStateBytes
+
+    names = [f"j{i}" for i in range(1, 13)]
+    reader = JointStateBytes(names)
+    values = np.linspace(-1.0, 1.0, 12)
+    data = serialize_message(make_joint_state(1_234_567_891_011, names, values, values, values))
+    assert reader.stamp(data) == reader.read(data)[0] == 1_234_567_891_011
+    assert reader.stamp(data[:-8]) is None
+
+
 def test_jem_plot_draws_the_arm_from_the_bag(bag: Path, tmp_path: Path) -> None:
     """``jem_plot --arm``: the arm's tool point at an instant is the reported pose there."""
     from jem_msgs_py.arm_plot import arm_at

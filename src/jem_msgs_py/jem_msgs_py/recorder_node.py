@@ -450,6 +450,11 @@ class _TfFromStates:
     def __call__(self, topic: str, data: bytes) -> list[tuple[str, bytes]]:
         if topic != self.topic:
             return []
+        # Most states get no /tf (100 Hz of a 1 kHz stream): look at the stamp before
+        # parsing the message, which the recorder would otherwise do 1000 times a second.
+        stamp = self.reader.stamp(data)
+        if stamp is None or not self.transforms.schedule.would_be_due(stamp):
+            return []
         state = self.reader.read(data)
         if state is None:  # not the plant's layout (or not finite): no transform from it
             return []

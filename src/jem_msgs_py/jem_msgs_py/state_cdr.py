@@ -41,6 +41,14 @@ class JointStateBytes:
         self._stamp_at = layout.slots[0].offset
         self._arrays = [(slot.offset, slot.count) for slot in layout.slots[1:]]
 
+    def stamp(self, data: bytes) -> int | None:
+        """The stamp [ns] of ``data`` if it has this layout's size (None otherwise), without
+        checking the rest: a cheap look before :meth:`read`."""
+        if len(data) != self._size:
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, self._stamp_at)
+        return sec * 1_000_000_000 + nanosec
+
     def read(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray] | None:
         """(stamp [ns], position, velocity, effort), or None when ``data`` has another
         layout or a non-finite value (then use the message and its checks)."""

@@ -127,14 +127,6 @@ def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
     )
 
 
-def axis_rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """(K, 3, 3) rotations about the unit ``axis`` by ``angles`` (K,) (Rodrigues)."""
-    a = axis / np.linalg.norm(axis)
-    c, s = np.cos(angles)[:, None, None], np.sin(angles)[:, None, None]
-    cross = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return c * np.eye(3) + (1.0 - c) * np.outer(a, a) + s * cross
-
-
 def quaternions(rot: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3).
 
@@ -256,8 +248,17 @@ class ArmTransforms:
         self.moving_frames = [(j.parent, j.child) for j in moving]
         self.static_frames = [(j.parent, j.child) for j in fixed]
         self._origin_t = np.array([j.xyz for j in moving], dtype=np.float64).reshape(-1, 3)
-        self._origin_r = [rpy_matrix(j.rpy) for j in moving]
-        self._axes = [np.array(j.axis, dtype=np.float64) for j in moving]
+        # Per movable joint, the terms of its rotation R0 (c I + (1 - c) a a^T + s [a]x),
+        # stacked so that one numpy expression serves every joint (a /tf a 1 kHz recorder
+        # computes one state at a time: per-joint calls were most of its cost).
+        self._origin_r = np.array([rpy_matrix(j.rpy) for j in moving]).reshape(-1, 3, 3)
+        axes = np.array([j.axis for j in moving], dtype=np.float64).reshape(-1, 3)
+        axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+        self._axis_outer = axes[:, :, None] * axes[:, None, :]
+        self._axis_cross = np.zeros((len(axes), 3, 3))
+        self._axis_cross[:, 0, 1], self._axis_cross[:, 0, 2] = -axes[:, 2], axes[:, 1]
+        self._axis_cross[:, 1, 0], self._axis_cross[:, 1, 2] = axes[:, 2], -axes[:, 0]
+        self._axis_cross[:, 2, 0], self._axis_cross[:, 2, 1] = -axes[:, 1], axes[:, 0]
         self._static_t = np.array([j.xyz for j in fixed], dtype=np.float64).reshape(-1, 3)
         self._static_q = quaternions(np.array([rpy_matrix(j.rpy) for j in fixed])).reshape(-1, 4)
         self.encoder = TfEncoder(self.moving_frames)
@@ -268,9 +269,9 @@ class ArmTransforms:
         positions (K, len(joint_names)) [rad]."""
         q = np.atleast_2d(np.asarray(positions, dtype=np.float64))[:, self.columns]
         k, n = q.shape
-        rot = np.empty((k, n, 3, 3))
-        for i in range(n):
-            rot[:, i] = self._origin_r[i] @ axis_rotations(self._axes[i], q[:, i])
+        c, s = np.cos(q)[..., None, None], np.sin(q)[..., None, None]
+        about_axis = c * np.eye(3) + (1.0 - c) * self._axis_outer + s * self._axis_cross
+        rot = self._origin_r @ about_axis  # (k, n, 3, 3)
         return np.broadcast_to(self._origin_t, (k, n, 3)), quaternions(rot)
 
     def tf_messages(self, stamps_ns: np.ndarray, positions: np.ndarray) -> list[bytes]:
@@ -300,6 +301,12 @@ class RateSchedule:
         self.period_ns = round(1e9 / rate_hz) if rate_hz > 0.0 else 0
         self._first_ns: int | None = None
         self._next_ns = 0
+
+    def would_be_due(self, stamp_ns: int) -> bool:
+        """What :meth:`due` would answer for ``stamp_ns``, without advancing the schedule."""
+        if self.period_ns == 0 or self._first_ns is None:
+            return True
+        return stamp_ns - self._first_ns >= self._next_ns
 
     def due(self, stamp_ns: int) -> bool:
         if self.period_ns == 0:
