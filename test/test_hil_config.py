@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from jem_bringup.runner.hil import BRIDGE_NODE, TARGET_NODE, hil_sections
+from jem_bringup.runner import hil
+from jem_bringup.runner.hil import BRIDGE_NODE, TARGET_NODE, dds_ports, hil_sections
 from jem_bringup.runner.scenario import load_scenario
 from jem_dynamics_sim.hil_config import (
     BRIDGE_SPECS,
@@ -112,3 +113,37 @@ def test_jem_sim_refuses_a_bad_hil_section_in_one_line(tmp_path: Path) -> None:
     assert r.stderr.strip().splitlines() == [
         "jem_sim: jem_hil_target: parameter 'mode': 'fast' is not one of realtime, stepped"
     ]
+
+
+def test_dds_ports_follow_the_rtps_rule() -> None:
+    # A CI run lost its bridge to this: domain 120's participant 2 took 37414 (= 7400 +
+    # 250 * 120 + 10 + 2 * 2) between the runner's port choice and the bridge's bind.
+    assert 37414 in dds_ports(120)
+    assert dds_ports(0) == range(7400, 7650)
+    assert dds_ports(232)[-1] == 65649
+
+
+def test_free_udp_port_skips_the_ports_of_the_runs_domain(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    offers = iter([37414, 37400, 37649, 37650])
+    monkeypatch.setattr(hil, "_kernel_udp_port", lambda host: next(offers))
+    monkeypatch.setenv("ROS_DOMAIN_ID", "120")
+    assert hil.free_udp_port() == 37650
+    offers = iter([37414, 7400])
+    assert hil.free_udp_port(domain_id=0) == 37414
+
+
+def test_free_udp_port_gives_up_with_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(hil, "_kernel_udp_port", lambda host: 37414)
+    with pytest.raises(RuntimeError, match="outside domain 120's DDS ports"):
+        hil.free_udp_port(domain_id=120)
+
+
+def test_free_udp_port_is_bindable() -> None:
+    import socket
+
+    port = hil.free_udp_port(domain_id=120)
+    assert port not in dds_ports(120)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", port))

@@ -18,6 +18,7 @@ written to ``DIR/logs/`` beside the node logs.
 
 from __future__ import annotations
 
+import os
 import socket
 from pathlib import Path
 from typing import Any
@@ -35,11 +36,41 @@ BRIDGE_OVERRIDES = {"publish_clock": True, "min_subscribers": 2}
 BRIDGE_FROM_PLANT = ("torque_limit", "urdf_path", "end_time")
 
 
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    """A UDP port of ``host`` that is free now (the kernel's choice)."""
+# RTPS well-known ports (DDS-RTPS 2.2, 9.6.1.1), which Fast DDS follows: domain d owns
+# 7400 + 250 * d + [0, 250) (multicast at +0/+1, participant p's unicast at +10/+11 + 2p).
+_RTPS_PORT_BASE = 7400
+_RTPS_DOMAIN_GAIN = 250
+
+
+def dds_ports(domain_id: int) -> range:
+    """The UDP ports that DDS participants of ``domain_id`` bind by rule."""
+    start = _RTPS_PORT_BASE + _RTPS_DOMAIN_GAIN * domain_id
+    return range(start, start + _RTPS_DOMAIN_GAIN)
+
+
+def _kernel_udp_port(host: str) -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
+
+
+def free_udp_port(host: str = "127.0.0.1", domain_id: int | None = None) -> int:
+    """A UDP port of ``host`` that is free now and stays clear of the ROS graph.
+
+    The kernel picks from its ephemeral range, which holds the DDS ports of domains
+    102-232. A port is free only until it is bound, and a node started in between
+    binds its domain's ports, so the DDS ports of ``domain_id`` (default: this
+    process's ``ROS_DOMAIN_ID``) are never returned.
+    """
+    if domain_id is None:
+        env = os.environ.get("ROS_DOMAIN_ID", "")
+        domain_id = int(env) if env.isdigit() else 0
+    taken = dds_ports(domain_id)
+    for _ in range(64):
+        port = _kernel_udp_port(host)
+        if port not in taken:
+            return port
+    raise RuntimeError(f"no free UDP port on {host} outside domain {domain_id}'s DDS ports")
 
 
 def _plain(value: Any) -> Any:
