@@ -10,12 +10,13 @@ rclpy's handler shut its context down before the node's summary was logged).
 from __future__ import annotations
 
 import signal
-import socket
 from pathlib import Path
 
 import pytest
 from bag_fixtures import write_run_bag
 from helpers import PARAMS_DIR
+
+from jem_bringup.runner.hil import free_udp_port
 
 pytestmark = pytest.mark.ros
 
@@ -66,9 +67,7 @@ def test_replay_starts_from_its_params_and_stops_on_sigint(run_node, tmp_path: P
 
 
 def test_hil_target_logs_its_summary_after_sigint(run_node) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
+    port = free_udp_port()  # clear of the test domain's DDS ports
     node = run_node("jem_hil_target", "--ros-args", "-p", f"port:={port}")
     assert node.wait_for_output("realtime target", timeout=20), node.stderr()
     _stops_on_sigint(node)
