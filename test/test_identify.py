@@ -71,6 +71,33 @@ def test_each_statement_has_its_smooth_term(name, row, term, expected):
     assert f == pytest.approx(sum(terms.values())) and f >= expected
 
 
+def test_a_failure_at_the_runs_singular_measure_is_at_the_singularity():
+    # A vsc singular at det A = 0 blows up while det A approaches zero: no sign change is
+    # recorded, but the run's lowest switching measure is at its end (docs, section 2).
+    rows = _paper()
+    rows["sim3"] = _row(False, 15.3, 1.2, [10.0])
+    assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(4.8)
+    rows["sim3"].update(min_measure=2e-4, min_measure_t_s=15.29)
+    f, terms = identify.objective(rows)
+    assert terms["sim3.crossing"] == 0.0 and f == 0.0
+    # Not credited: a measure that is not singular, or one reached long before the failure.
+    rows["sim3"].update(min_measure=5e-3)
+    assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(4.8)
+    rows["sim3"].update(min_measure=2e-4, min_measure_t_s=13.3)
+    assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(1.5)
+
+
+def test_samples_carry_the_torque_limit_only_when_given():
+    x = geometry.nominal()
+    plain = identify.samples_of("e", x, SCENARIOS, 1.0)
+    assert all("controller" not in s for s in plain)
+    lifted = identify.samples_of("e", x, SCENARIOS, 1.0, tau_limit=5000)
+    assert all(s["controller"] == {"divergence.tau_limit": 5000.0} for s in lifted)
+    merged = identify.with_model(lifted[0], "m.urdf")
+    assert merged["controller"]["divergence.tau_limit"] == 5000.0
+    assert merged["controller"]["urdf_path"] == "m.urdf"
+
+
 def test_a_run_that_raised_dominates():
     rows = _paper()
     rows["sim2"] = {"outcome": "error", "reason": "boom"}
@@ -119,6 +146,31 @@ def test_short_search_logs_every_evaluation_and_resumes(tmp_path):
     # Other settings in the same folder are refused.
     other = _cli("search", "--budget", "3", *common, "--seed", "5")
     assert other.returncode == 2 and len(other.stderr.strip().splitlines()) == 1
+    settings = json.loads((out / identify.SETTINGS_FILE).read_text())
+    assert settings["objective"] == identify.OBJECTIVE_VERSION
+    assert settings["x0"] == pytest.approx(list(geometry.nominal()))
+
+
+def test_search_starts_from_x0_with_the_torque_limit(tmp_path):
+    start = REPO / "params" / "models" / "identified_g038c11.json"
+    out = tmp_path / "from_x0"
+    res = _cli(
+        "search", "--budget", "1", "--popsize", "2", "--sigma0", "1e-9", "--x0", str(start),
+        "--tau-limit", "5000", "--out", str(out), "--end-time", "0.05",
+        "--scenarios", str(SCENARIOS),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    settings = json.loads((out / identify.SETTINGS_FILE).read_text())
+    x0 = identify.read_params(start)
+    assert settings["x0"] == pytest.approx(list(x0)) and settings["tau_limit"] == 5000.0
+    (rec,) = identify.read_log(out / identify.EVALUATIONS_FILE)
+    assert np.allclose(geometry.to_unit(rec["x"]), geometry.to_unit(x0), rtol=0, atol=1e-6)
+    # The same folder with the shipped model's start is another search: refused.
+    other = _cli(
+        "search", "--budget", "1", "--popsize", "2", "--sigma0", "1e-9", "--tau-limit", "5000",
+        "--out", str(out), "--end-time", "0.05", "--scenarios", str(SCENARIOS),
+    )  # fmt: skip
+    assert other.returncode == 2 and "other settings" in other.stderr
 
 
 def test_urdf_of_a_parameter_file_loads(tmp_path):
@@ -139,6 +191,8 @@ def test_urdf_of_a_parameter_file_loads(tmp_path):
         (["search", "--out", "X", "--budget", "2", "--scenarios", "nowhere"], ["--scenarios"]),
         (["urdf", "--params", "missing.json", "--out", "m.urdf"], ["missing.json"]),
         (["evaluate", "--out", "X", "--params", "BAD"], ["--params"]),
+        (["search", "--out", "X", "--budget", "2", "--x0", "BAD"], ["--x0", "boom_split"]),
+        (["evaluate", "--out", "X", "--tau-limit", "0"], ["--tau-limit"]),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):

@@ -13,7 +13,7 @@ optimiser and goes on.
 
 Commands::
 
-    jem_identify search --out DIR --budget N [--end-time S] [--workers N]
+    jem_identify search --out DIR --budget N [--x0 FILE.json] [--end-time S] [--workers N]
     jem_identify evaluate --out DIR [--params FILE.json] [--end-time S]
     jem_identify urdf --params FILE.json --out FILE.urdf
     jem_identify sensitivity --params FILE.json --out DIR [--steps F ...] [--end-time S]
@@ -58,6 +58,12 @@ T_FAIL = {"sim1": 10.0, "sim3": 15.0}  # [s] "around 10 s", "around 15 s"
 T_TOL = 1.0  # [s] "near": within 1 s of the stated time costs nothing
 CROSS_TOL = 0.5  # [s] the failure is "at" a det A crossing: one within 0.5 s before it
 NO_CROSSING_S = 10.0  # [s] the crossing term of a run whose det A never changes sign
+# A failure where the switching measure (vs_sigma_ratio) is this low is at the algorithmic
+# singularity even without a det A sign change: a law singular at det A = 0 blows up while
+# det A approaches zero, so its run ends just before the sign change (identification.md, 2).
+MEASURE_SINGULAR = 1e-3
+# Bumped whenever the objective changes: a search folder holds one objective's values.
+OBJECTIVE_VERSION = 2
 SIM2_DEFLECTION_DEG = 0.5  # [deg] "well under a degree"
 ERROR_PENALTY = 100.0  # a run that raised: worse than any outcome
 RATIO_CAP = 10.0  # a deflection ratio term is capped (Sim 3 failing at once has ~0 deflection)
@@ -145,9 +151,11 @@ def samples_of(
     end_time: float | None,
     null_space: str = NULL_SPACE,
     bag_dir: str | os.PathLike[str] | None = None,
+    tau_limit: float | None = None,
 ) -> list[dict[str, Any]]:
     """The five engine samples of one evaluation (ids ``EVAL/SCENARIO``); with ``bag_dir``
-    each run writes its bag and ``summary.json`` to ``bag_dir/SCENARIO``."""
+    each run writes its bag and ``summary.json`` to ``bag_dir/SCENARIO``; ``tau_limit``
+    replaces the scenarios' divergence check torque limit [N m]."""
     samples: list[dict[str, Any]] = []
     for name in SCENARIOS:
         sample: dict[str, Any] = {
@@ -159,6 +167,8 @@ def samples_of(
         }
         if bag_dir is not None:
             sample["bag"] = str(Path(bag_dir) / name)
+        if tau_limit is not None:
+            sample["controller"] = {"divergence.tau_limit": float(tau_limit)}
         samples.append(sample)
     return samples
 
@@ -182,9 +192,11 @@ def _failed_at(row: Mapping[str, Any]) -> float | None:
 
 def _fail_term(row: Mapping[str, Any], target: float) -> dict[str, float]:
     """ "Fails at a det A crossing near ``target``": time error beyond T_TOL [s] plus the
-    distance of the failure from the last det A crossing before it, beyond CROSS_TOL [s].
-    A run that completes is scored as failing at its end, and its crossing term is the
-    distance of its crossing nearest ``target`` (a gradient towards the right geometry)."""
+    distance of the failure from the last det A crossing before it, beyond CROSS_TOL [s];
+    the time of the run's lowest switching measure counts as a crossing when that measure
+    is below MEASURE_SINGULAR. A run that completes is scored as failing at its end, and
+    its crossing term is the distance of its crossing nearest ``target`` (a gradient
+    towards the right geometry)."""
     end = float(row.get("end_time_s") or 0.0)
     crossings = [float(c) for c in row.get("det_a_crossings_s") or []]
     t_fail = _failed_at(row)
@@ -195,6 +207,9 @@ def _fail_term(row: Mapping[str, Any], target: float) -> dict[str, float]:
     else:
         time_err = max(0.0, abs(t_fail - target) - T_TOL)
         before = [t_fail - c for c in crossings if c <= t_fail + 1e-9]
+        low, t_low = row.get("min_measure"), row.get("min_measure_t_s")
+        if low is not None and t_low is not None and low < MEASURE_SINGULAR:
+            before.append(max(0.0, t_fail - float(t_low)))
         cross_err = min(NO_CROSSING_S, max(0.0, min(before, default=NO_CROSSING_S) - CROSS_TOL))
     return {"time": time_err, "crossing": cross_err}
 
@@ -214,7 +229,8 @@ def objective(rows: Mapping[str, Mapping[str, Any]]) -> tuple[float, dict[str, f
 
     - ``sim1.time``, ``sim1.crossing``: Sim 1 (rmc, 1 m) "becomes unstable at an algorithmic
       singularity around 10 s": failure time error beyond 1 s, and failure more than 0.5 s
-      after the last det A sign change [s];
+      after the last det A sign change, or after the run's lowest switching measure when
+      it is below MEASURE_SINGULAR [s];
     - ``sim2.complete``, ``sim2.deflection``: Sim 2 (vsc, 1 m) completes "with small
       vibrations": seconds missing, and max deflection / 0.5 deg - 1 beyond 0;
     - ``sim3.time``, ``sim3.crossing``: Sim 3 (vsc, 3 m) fails at an algorithmic singularity
@@ -286,13 +302,15 @@ def evaluate_many(
     address: str | None = None,
     on_eval: Callable[[dict[str, Any]], None] | None = None,
     bag_dir: str | os.PathLike[str] | None = None,
+    tau_limit: float | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate ``(eval_id, x)`` pairs through the sweep engine; one record per candidate.
 
     A record: ``id``, ``x`` (the parameter vector), ``params`` (by name), ``f`` and
     ``terms`` (:func:`objective`), ``rows`` (the five rows, by scenario). ``on_eval`` sees
     each record as soon as its five runs are back. With ``bag_dir`` every run also writes
-    its bag to ``bag_dir/EVAL_ID/SCENARIO`` (without it, no file: the search's way).
+    its bag to ``bag_dir/EVAL_ID/SCENARIO`` (without it, no file: the search's way);
+    ``tau_limit`` replaces the scenarios' divergence check torque limit [N m].
     """
     from jem_bringup.sweep import run_samples
     from jem_description import geometry
@@ -301,7 +319,12 @@ def evaluate_many(
         s
         for eid, x in candidates
         for s in samples_of(
-            eid, x, scenario_dir, end_time, bag_dir=None if bag_dir is None else Path(bag_dir) / eid
+            eid,
+            x,
+            scenario_dir,
+            end_time,
+            bag_dir=None if bag_dir is None else Path(bag_dir) / eid,
+            tau_limit=tau_limit,
         )
     ]
     xs = {eid: [float(v) for v in x] for eid, x in candidates}
@@ -346,9 +369,12 @@ def search(
     workers: int | None = 1,
     address: str | None = None,
     progress: bool = True,
+    x0: Sequence[float] | None = None,
+    tau_limit: float | None = None,
 ) -> dict[str, Any] | None:
-    """CMA-ES over the normalised parameter box from the shipped model, ``budget``
-    evaluations in all (those in the log count); the best record, or None.
+    """CMA-ES over the normalised parameter box from ``x0`` (default: the shipped model),
+    ``budget`` evaluations in all (those in the log count); the best record, or None.
+    ``tau_limit`` replaces the scenarios' divergence check torque limit [N m].
 
     Resumable: the generations in ``DIR/evaluations.jsonl`` are replayed into the optimiser
     (ask, then tell with the logged candidates and values), a generation cut short is
@@ -361,7 +387,11 @@ def search(
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    start = geometry.nominal() if x0 is None else geometry.vector(x0)
     settings = {
+        "objective": OBJECTIVE_VERSION,
+        "x0": [float(v) for v in start],
+        "tau_limit": tau_limit,
         "seed": seed,
         "sigma0": sigma0,
         "popsize": popsize,
@@ -390,7 +420,7 @@ def search(
     }
     if popsize:
         opts["popsize"] = popsize
-    es = cma.CMAEvolutionStrategy(list(geometry.to_unit(geometry.nominal())), sigma0, opts)
+    es = cma.CMAEvolutionStrategy(list(geometry.to_unit(start)), sigma0, opts)
     log_path = out / EVALUATIONS_FILE
     logged = {rec["id"]: rec for rec in read_log(log_path)}
     done = len(logged)
@@ -441,6 +471,7 @@ def search(
                     workers=workers,
                     address=address,
                     on_eval=record,
+                    tau_limit=tau_limit,
                 )
             if not all(i in logged for i in ids):
                 break  # the budget ends inside this generation
@@ -466,6 +497,7 @@ def sensitivity(
     scenario_dir: str | os.PathLike[str] = DEFAULT_SCENARIO_DIR,
     end_time: float | None = None,
     workers: int | None = 1,
+    tau_limit: float | None = None,
 ) -> dict[str, Any]:
     """One parameter at a time: ``x`` moved by each of ``steps`` (fractions of the
     parameter's range) down and up, the five runs of each; for every parameter, the
@@ -489,7 +521,13 @@ def sensitivity(
                     candidates.append(
                         (f"{name}{'+' if sign > 0 else '-'}{step:g}", geometry.from_unit(u))
                     )
-    recs = evaluate_many(candidates, scenario_dir=scenario_dir, end_time=end_time, workers=workers)
+    recs = evaluate_many(
+        candidates,
+        scenario_dir=scenario_dir,
+        end_time=end_time,
+        workers=workers,
+        tau_limit=tau_limit,
+    )
     by_id = {r["id"]: r for r in recs}
     base = outcomes(by_id["base"]["terms"])
     result: dict[str, Any] = {"base": {"f": by_id["base"]["f"], "outcomes": base}, "params": {}}
@@ -522,7 +560,7 @@ def sensitivity(
 # -- command line ----------------------------------------------------------------------------
 
 
-def read_params(path: str | os.PathLike[str] | None) -> np.ndarray:
+def read_params(path: str | os.PathLike[str] | None, option: str = "--params") -> np.ndarray:
     """The parameter vector of a JSON file (``{"params": {...}}`` or ``{name: value}``; the
     shipped model for None), as ``jem_identify evaluate --params`` reads it.
 
@@ -534,19 +572,19 @@ def read_params(path: str | os.PathLike[str] | None) -> np.ndarray:
 
     if path is None:
         return geometry.nominal()
-    text = read_text(path, "--params")
+    text = read_text(path, option)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise UserError(f"--params {path}: not JSON ({exc})") from None
+        raise UserError(f"{option} {path}: not JSON ({exc})") from None
     if isinstance(data, dict) and isinstance(data.get("params"), dict):
         data = data["params"]
     if not isinstance(data, dict):
-        raise UserError(f"--params {path}: expected an object of parameter values")
+        raise UserError(f"{option} {path}: expected an object of parameter values")
     try:
         return geometry.vector(data)
     except ValueError as exc:
-        raise UserError(f"--params {path}: {exc}") from None
+        raise UserError(f"{option} {path}: {exc}") from None
 
 
 def _parser() -> ArgumentParser:
@@ -561,6 +599,7 @@ def _parser() -> ArgumentParser:
     s.add_argument("--popsize", type=int, default=None, help="CMA-ES population (default: cma's)")
     s.add_argument("--seed", type=int, default=12)
     s.add_argument("--sigma0", type=float, default=0.25, help="initial step, normalised box")
+    s.add_argument("--x0", default=None, help="JSON of parameters to start from (default: shipped)")
     e = sub.add_parser("evaluate", help="run the five scenarios of one parameter vector")
     e.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
     e.add_argument(
@@ -579,6 +618,10 @@ def _parser() -> ArgumentParser:
         sp.add_argument("--end-time", type=float, default=None, help="[s] (default: scenarios')")
         sp.add_argument("--scenarios", default=DEFAULT_SCENARIO_DIR, help="folder of sim1..")
         sp.add_argument("--workers", type=int, default=1, help="local engine workers")
+        sp.add_argument(
+            "--tau-limit", type=float, default=None,
+            help="[N m] the divergence check's torque limit (default: the scenarios')",
+        )  # fmt: skip
         sp.add_argument("--quiet", action="store_true")
     u = sub.add_parser("urdf", help="write the URDF of a parameter vector")
     u.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
@@ -591,6 +634,8 @@ def _check_common(args: Any) -> None:
         raise UserError(f"--workers: must be at least 1, got {args.workers}")
     if args.end_time is not None and not (math.isfinite(args.end_time) and args.end_time > 0):
         raise UserError(f"--end-time: must be a positive number of seconds, got {args.end_time}")
+    if args.tau_limit is not None and not (math.isfinite(args.tau_limit) and args.tau_limit > 0):
+        raise UserError(f"--tau-limit: must be a positive torque [N m], got {args.tau_limit}")
     for name in SCENARIOS:
         if not (Path(args.scenarios) / f"{name}.yaml").is_file():
             raise UserError(f"--scenarios {args.scenarios}: no {name}.yaml there")
@@ -628,6 +673,8 @@ def _run(argv: Sequence[str] | None) -> int:
             popsize=args.popsize,
             workers=args.workers,
             progress=not args.quiet,
+            x0=None if args.x0 is None else read_params(args.x0, "--x0"),
+            tau_limit=args.tau_limit,
         )
         if best is not None:
             out(f"{PROG}: best f = {best['f']:.4f} ({best['id']}) -> {folder / BEST_FILE}")
@@ -638,7 +685,7 @@ def _run(argv: Sequence[str] | None) -> int:
             raise UserError(f"--steps: each must be in (0, 1], got {args.steps}")
         res = sensitivity(
             x, folder, steps=args.steps, scenario_dir=args.scenarios,
-            end_time=args.end_time, workers=args.workers,
+            end_time=args.end_time, workers=args.workers, tau_limit=args.tau_limit,
         )  # fmt: skip
         out(f"base f = {res['base']['f']:.4f}; statements: {res['base']['outcomes']}")
         out("| parameter | value | flips down at | flips up at |")
@@ -660,6 +707,7 @@ def _run(argv: Sequence[str] | None) -> int:
         end_time=args.end_time,
         workers=args.workers,
         bag_dir=folder.parent,
+        tau_limit=args.tau_limit,
     )
     (folder / "evaluation.json").write_text(json.dumps(json_safe(rec), indent=1) + "\n")
     for name in SCENARIOS:
