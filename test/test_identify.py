@@ -240,9 +240,9 @@ def test_sensitivity_scan_writes_every_move(tmp_path):
 MODELS = REPO / "params" / "models"
 
 
-@pytest.mark.parametrize("path", sorted(MODELS.glob("identified_*.json")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", sorted(MODELS.glob("*.json")), ids=lambda p: p.stem)
 def test_model_files_are_documented_vectors_inside_the_box(path):
-    """The identified models the docs cite: every parameter named, inside its bounds
+    """The models the docs cite (identified ones and search starts): every parameter named, inside its bounds
     (read_params refuses anything else), with where they came from."""
     data = json.loads(path.read_text())
     assert data["about"] and data["source"].startswith("jem_identify ")
