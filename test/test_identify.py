@@ -87,6 +87,41 @@ def test_a_failure_at_the_runs_singular_measure_is_at_the_singularity():
     assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(1.5)
 
 
+def test_a_completed_run_is_scored_by_how_near_singular_it_comes_near_its_target():
+    rows = _paper()
+    by_s = [1e-1] * 25
+    rows["sim3"] = _row(True, None, 1.2, end=25.0)  # no crossing, no measure: flat
+    assert identify.objective(rows)[1]["sim3.crossing"] == identify.NO_CROSSING_S
+    rows["sim3"]["measure_min_by_s"] = by_s  # 2 decades above singular everywhere
+    assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(10.0)
+    by_s[14] = 1e-2  # one decade, in [14, 15) s: inside 15 s +- 1 s
+    assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(5.0)
+    by_s[14], by_s[3] = 1e-1, 1e-4  # lower, but far from 15 s: not counted
+    assert identify.objective(rows)[1]["sim3.crossing"] == pytest.approx(10.0)
+    by_s[15] = 5e-4  # below singular near 15 s; it still completes, so it does not hold
+    terms = identify.objective(rows)[1]
+    assert terms["sim3.crossing"] == 0.0 and terms["sim3.time"] == pytest.approx(9.0)
+
+
+def test_status_measures_gives_the_lowest_measure_of_each_second():
+    from types import SimpleNamespace
+
+    from jem_msgs_py import status as st
+
+    t = np.arange(0.0, 2.5, 0.001)
+    rows = np.zeros((len(t), st.SIZE))
+    rows[:, st.SIM_TIME] = t
+    rows[:, st.DET_A] = np.cos(t)  # one sign change, at pi/2 s
+    rows[:, st.MEASURE] = 0.5 + 0.4 * np.sin(3 * t)
+    rows[t > 2.2, st.MEASURE] = np.nan  # not finite: left out
+    got = identify.status_measures(SimpleNamespace(status_rows=rows[::-1].ravel().tolist()))
+    assert got["det_a_crossings_s"] == [pytest.approx(np.pi / 2, abs=1e-3)]
+    want = [rows[(t >= k) & (t < k + 1) & (t <= 2.2), st.MEASURE].min() for k in range(3)]
+    assert got["measure_min_by_s"] == pytest.approx(want)
+    assert got["min_measure"] == pytest.approx(min(want))
+    assert got["min_measure_t_s"] == pytest.approx(t[np.nanargmin(rows[:, st.MEASURE])])
+
+
 def test_samples_carry_the_torque_limit_only_when_given():
     x = geometry.nominal()
     plain = identify.samples_of("e", x, SCENARIOS, 1.0)
@@ -242,8 +277,8 @@ MODELS = REPO / "params" / "models"
 
 @pytest.mark.parametrize("path", sorted(MODELS.glob("*.json")), ids=lambda p: p.stem)
 def test_model_files_are_documented_vectors_inside_the_box(path):
-    """The models the docs cite (identified ones and search starts): every parameter named, inside its bounds
-    (read_params refuses anything else), with where they came from."""
+    """The models the docs cite (identified ones and search starts): every parameter named,
+    inside its bounds (read_params refuses anything else), with where they came from."""
     data = json.loads(path.read_text())
     assert data["about"] and data["source"].startswith("jem_identify ")
     assert set(data["params"]) == set(geometry.NAMES)

@@ -62,6 +62,11 @@ NO_CROSSING_S = 10.0  # [s] the crossing term of a run whose det A never changes
 # singularity even without a det A sign change: a law singular at det A = 0 blows up while
 # det A approaches zero, so its run ends just before the sign change (identification.md, 2).
 MEASURE_SINGULAR = 1e-3
+# A run that does not fail near its target is scored by how close its switching measure
+# comes to singular there: APPROACH_S_PER_DECADE seconds of crossing term per decade of the
+# lowest measure within T_TOL of the target above MEASURE_SINGULAR (capped at NO_CROSSING_S).
+# Without it, every model whose vsc completes Sim 3 scores alike, and CMA-ES has no slope.
+APPROACH_S_PER_DECADE = 5.0
 # Bumped whenever the objective changes: a search folder holds one objective's values.
 OBJECTIVE_VERSION = 2
 SIM2_DEFLECTION_DEG = 0.5  # [deg] "well under a degree"
@@ -74,12 +79,19 @@ RATIO_CAP = 10.0  # a deflection ratio term is capped (Sim 3 failing at once has
 
 def status_measures(samples: Any) -> dict[str, Any]:
     """What the objective needs beyond the summary: where det A changes sign before the
-    run ended or diverged, and the lowest normalised measure (vs_sigma_ratio)."""
+    run ended or diverged, the lowest normalised measure (vs_sigma_ratio) and its time, and
+    the lowest measure in each second of the run (``measure_min_by_s[k]`` over [k, k + 1) s,
+    None where it is not finite)."""
     from jem_msgs_py import status as st
 
     status = np.array(samples.status_rows).reshape(-1, st.SIZE)
     if not len(status):
-        return {"det_a_crossings_s": [], "min_measure": None, "min_measure_t_s": None}
+        return {
+            "det_a_crossings_s": [],
+            "min_measure": None,
+            "min_measure_t_s": None,
+            "measure_min_by_s": [],
+        }
     status = status[np.argsort(status[:, st.SIM_TIME], kind="stable")]
     det = status[:, st.DET_A]
     t = status[:, st.SIM_TIME]
@@ -88,10 +100,16 @@ def status_measures(samples: Any) -> dict[str, Any]:
     measure = status[:, st.MEASURE]
     finite = np.isfinite(measure)
     k = int(np.argmin(np.where(finite, measure, np.inf))) if finite.any() else None
+    by_s: list[float | None] = []
+    second = np.floor(t).astype(int)
+    for sec in range(int(second.max()) + 1):
+        inside = (second == sec) & finite
+        by_s.append(float(measure[inside].min()) if inside.any() else None)
     return {
         "det_a_crossings_s": [float(x) for x in t[change][:50]],
         "min_measure": float(measure[k]) if k is not None else None,
         "min_measure_t_s": float(t[k]) if k is not None else None,
+        "measure_min_by_s": by_s,
     }
 
 
@@ -190,20 +208,32 @@ def _failed_at(row: Mapping[str, Any]) -> float | None:
     return None
 
 
+def _approach(row: Mapping[str, Any], target: float) -> float:
+    """Decades of the lowest measure within T_TOL of ``target`` above MEASURE_SINGULAR,
+    times APPROACH_S_PER_DECADE [s]; NO_CROSSING_S if the run has no measure there."""
+    by_s = row.get("measure_min_by_s") or []
+    lo, hi = math.floor(target - T_TOL), math.ceil(target + T_TOL)
+    window = [m for m in by_s[max(0, lo) : hi] if m is not None and m > 0]
+    if not window:
+        return NO_CROSSING_S
+    decades = max(0.0, math.log10(min(window) / MEASURE_SINGULAR))
+    return min(NO_CROSSING_S, APPROACH_S_PER_DECADE * decades)
+
+
 def _fail_term(row: Mapping[str, Any], target: float) -> dict[str, float]:
     """ "Fails at a det A crossing near ``target``": time error beyond T_TOL [s] plus the
     distance of the failure from the last det A crossing before it, beyond CROSS_TOL [s];
     the time of the run's lowest switching measure counts as a crossing when that measure
     is below MEASURE_SINGULAR. A run that completes is scored as failing at its end, and
-    its crossing term is the distance of its crossing nearest ``target`` (a gradient
-    towards the right geometry)."""
+    its crossing term is the distance of its crossing nearest ``target`` or
+    :func:`_approach`, the smaller (a gradient towards the right geometry)."""
     end = float(row.get("end_time_s") or 0.0)
     crossings = [float(c) for c in row.get("det_a_crossings_s") or []]
     t_fail = _failed_at(row)
     if t_fail is None:
         time_err = max(0.0, end - target - T_TOL)
         near = min((abs(c - target) for c in crossings), default=NO_CROSSING_S)
-        cross_err = min(NO_CROSSING_S, near)
+        cross_err = min(NO_CROSSING_S, near, _approach(row, target))
     else:
         time_err = max(0.0, abs(t_fail - target) - T_TOL)
         before = [t_fail - c for c in crossings if c <= t_fail + 1e-9]
