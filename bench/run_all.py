@@ -31,6 +31,7 @@ BENCHES = (
     "bench_bag",
     "bench_plant_node",
     "bench_sweep",
+    "bench_host_jitter",
 )
 # The figures (docs/performance.md), lifted to the top level: key -> (bench, key).
 FIGURES = {
@@ -43,6 +44,8 @@ FIGURES = {
     "lockstep_realtime_factor": ("bench_graph", "lockstep_realtime_factor"),
     "realtime_jitter_p99_us": ("bench_graph", "realtime_jitter_p99_us"),
     "realtime_jitter_max_us": ("bench_graph", "realtime_jitter_max_us"),
+    # The host's floor under the jitter target: the plant's wait with nothing in the loop.
+    "host_jitter_p99_us": ("bench_host_jitter", "host_jitter_p99_us"),
     "late_effort_fraction": ("bench_graph", "late_effort_fraction"),
     "bag_loss": ("bench_graph", "bag_loss"),
     "recorder_msgs_per_s": ("bench_graph", "recorder_msgs_per_s"),

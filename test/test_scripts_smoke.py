@@ -46,6 +46,7 @@ def _run(
         ("bench_plant", rf"^plant steps/s \(RK4, 1 sub-step\): +{NUMBER}$"),
         ("bench_controller", rf"^mcc +median +{NUMBER} us +p95 +{NUMBER} us +\(20 steps\)$"),
         ("bench_bag", rf"^write_msgs_per_s +{NUMBER}$"),
+        ("bench_host_jitter", rf"^\| plant_step \| 200 \| {NUMBER} \| {NUMBER} \|"),
     ],
     ids=lambda v: v if v.startswith("bench_") else "",
 )
@@ -103,6 +104,7 @@ def test_run_all_smoke_writes_every_figure(tmp_path: Path, ros_domain: int) -> N
         "recorder_msgs_per_s",
         "controller_step_us_reference",
         "plant_step_us_reference",
+        "host_jitter_p99_us",
     }
     assert all(v is not None for v in results["figures"].values()), results["figures"]
     assert (committed.read_bytes() if committed.exists() else None) == before
