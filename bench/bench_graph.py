@@ -233,24 +233,32 @@ def realtime(
     warmup_s: float = 5.0,
     sample_s: float = 1.0,
     rt_priority: int = 0,
+    pin_cpus: bool = False,
 ) -> dict:
     """Answers in their own cycle, jitter, late efforts, bag loss, RSS growth, and the
     run's summary (completion, end-effector error) of a realtime run of Sim 2.
 
     ``rt_priority`` > 0: the plant's and the controller's loops on SCHED_FIFO at that
-    priority (their ``realtime_priority`` parameter), where the system permits it."""
+    priority (their ``realtime_priority`` parameter), where the system permits it.
+    ``pin_cpus``: the plant's loop on CPU 0 and the controller's on CPU 1 (their
+    ``cpu_affinity``; the recorder and the DDS threads stay unpinned)."""
     env = _env(domain)
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "realtime"
         ros = ["--ros-args", "--params-file", str(SCENARIO)]
         sched = ["-p", f"realtime_priority:={rt_priority}"] if rt_priority else []
+        pin = {
+            name: ["-p", f"cpu_affinity:=[{cpu}]"] if pin_cpus else []
+            for name, cpu in (("p", 0), ("c", 1))
+        }
         cmds = {
             "jem_recorder": [str(BIN / "jem_recorder"), *ros, "-p", f"output:={bag}"],
-            "jem_controller": [str(BIN / "jem_controller"), *ros, *sched],
+            "jem_controller": [str(BIN / "jem_controller"), *ros, *sched, *pin["c"]],
             "jem_plant": [
                 str(BIN / "jem_plant"),
                 *ros,
                 *sched,
+                *pin["p"],
                 "-p",
                 "mode:=realtime",
                 "-p",
@@ -339,12 +347,20 @@ def main(argv: list[str] | None = None) -> int:
         help="with --realtime-only: SCHED_FIFO priority of the plant and controller loops "
         "(0: the normal scheduler)",
     )
+    ap.add_argument(
+        "--pin-cpus",
+        action="store_true",
+        help="with --realtime-only: the plant's loop on CPU 0, the controller's on CPU 1",
+    )
     args = ap.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         print("bench_graph: --rt-priority must be in 0..99", file=sys.stderr)
         return 2
-    if args.rt_priority and not args.realtime_only:
-        print("bench_graph: --rt-priority applies to --realtime-only runs", file=sys.stderr)
+    if (args.rt_priority or args.pin_cpus) and not args.realtime_only:
+        print(
+            "bench_graph: --rt-priority and --pin-cpus apply to --realtime-only runs",
+            file=sys.stderr,
+        )
         return 2
     seconds = args.rss_minutes * 60.0 if args.rss_minutes else args.realtime_s
     kwargs: dict[str, Any] = {}
@@ -357,7 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.realtime_only:
             kwargs.pop("lockstep_s", None)
-            figures = realtime(_domain(), seconds, rt_priority=args.rt_priority, **kwargs)
+            figures = realtime(
+                _domain(), seconds, rt_priority=args.rt_priority, pin_cpus=args.pin_cpus, **kwargs
+            )
         else:
             figures = run(seconds, **kwargs)
         if args.reference:

@@ -134,14 +134,17 @@ def test_bench_graph_cli_smoke_arguments(monkeypatch: pytest.MonkeyPatch, capsys
     assert bench_graph.main(["--smoke", "--realtime-only", "--rt-priority", "7"]) == 0
     assert bench_graph.main(["--smoke", "--rt-priority", "100"]) == 2  # SCHED_FIFO is 1..99
     assert bench_graph.main(["--smoke", "--rt-priority", "7"]) == 2  # realtime runs only
+    assert bench_graph.main(["--smoke", "--pin-cpus"]) == 2  # realtime runs only
+    assert bench_graph.main(["--smoke", "--realtime-only", "--pin-cpus"]) == 0
     smoke = dict(bench_graph.SMOKE)
     seconds = smoke.pop("realtime_s")
     assert calls[0] == ("run", (seconds,), smoke)
     smoke.pop("lockstep_s")
     assert calls[1][0] == "realtime" and calls[1][1][1:] == (seconds,)
-    assert calls[1][2] == {**smoke, "rt_priority": 0}
-    assert calls[2][2] == {**smoke, "rt_priority": 7}
-    assert len(calls) == 3
+    assert calls[1][2] == {**smoke, "rt_priority": 0, "pin_cpus": False}
+    assert calls[2][2] == {**smoke, "rt_priority": 7, "pin_cpus": False}
+    assert calls[3][2] == {**smoke, "rt_priority": 0, "pin_cpus": True}
+    assert len(calls) == 4
     assert re.search(r"^x +1$", capsys.readouterr().out, re.M)
 
 
