@@ -122,12 +122,15 @@ def test_status_measures_gives_the_lowest_measure_of_each_second():
     assert got["min_measure_t_s"] == pytest.approx(t[np.nanargmin(rows[:, st.MEASURE])])
 
 
-def test_samples_carry_the_torque_limit_only_when_given():
+def test_samples_carry_the_torque_limit_and_sim4_autos_thresholds():
     x = geometry.nominal()
-    plain = identify.samples_of("e", x, SCENARIOS, 1.0)
-    assert all("controller" not in s for s in plain)
+    auto = {"switching.enter_below": 1e-3, "switching.exit_above": 3e-3}
+    plain = {s["id"]: s.get("controller") for s in identify.samples_of("e", x, SCENARIOS, 1.0)}
+    assert plain == {f"e/{n}": (auto if n == "sim4_auto" else None) for n in identify.SCENARIOS}
     lifted = identify.samples_of("e", x, SCENARIOS, 1.0, tau_limit=5000)
-    assert all(s["controller"] == {"divergence.tau_limit": 5000.0} for s in lifted)
+    for s in lifted:
+        extra = auto if s["id"] == "e/sim4_auto" else {}
+        assert s["controller"] == {"divergence.tau_limit": 5000.0, **extra}
     merged = identify.with_model(lifted[0], "m.urdf")
     assert merged["controller"]["divergence.tau_limit"] == 5000.0
     assert merged["controller"]["urdf_path"] == "m.urdf"

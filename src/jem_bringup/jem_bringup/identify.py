@@ -67,6 +67,15 @@ MEASURE_SINGULAR = 1e-3
 # lowest measure within T_TOL of the target above MEASURE_SINGULAR (capped at NO_CROSSING_S).
 # Without it, every model whose vsc completes Sim 3 scores alike, and CMA-ES has no slope.
 APPROACH_S_PER_DECADE = 5.0
+# sim4_auto's switching thresholds in the identification. The scenario's (3e-5 / 1e-4) come
+# from the shipped model's study; on a model where vsc fails at its singularity the run ends
+# where the measure is below MEASURE_SINGULAR, long before 3e-5, and sim4_auto would be
+# Sim 3. So the supervisor enters mcc where the objective places the singularity, and
+# leaves it above three times that (the scenario's hysteresis ratio, rounded).
+AUTO_SWITCHING = {
+    "switching.enter_below": MEASURE_SINGULAR,
+    "switching.exit_above": 3.0 * MEASURE_SINGULAR,
+}
 # Bumped whenever the objective changes: a search folder holds one objective's values.
 OBJECTIVE_VERSION = 2
 SIM2_DEFLECTION_DEG = 0.5  # [deg] "well under a degree"
@@ -173,7 +182,8 @@ def samples_of(
 ) -> list[dict[str, Any]]:
     """The five engine samples of one evaluation (ids ``EVAL/SCENARIO``); with ``bag_dir``
     each run writes its bag and ``summary.json`` to ``bag_dir/SCENARIO``; ``tau_limit``
-    replaces the scenarios' divergence check torque limit [N m]."""
+    replaces the scenarios' divergence check torque limit [N m]. sim4_auto switches at
+    :data:`AUTO_SWITCHING`."""
     samples: list[dict[str, Any]] = []
     for name in SCENARIOS:
         sample: dict[str, Any] = {
@@ -185,8 +195,11 @@ def samples_of(
         }
         if bag_dir is not None:
             sample["bag"] = str(Path(bag_dir) / name)
+        controller: dict[str, float] = dict(AUTO_SWITCHING) if name == "sim4_auto" else {}
         if tau_limit is not None:
-            sample["controller"] = {"divergence.tau_limit": float(tau_limit)}
+            controller["divergence.tau_limit"] = float(tau_limit)
+        if controller:
+            sample["controller"] = controller
         samples.append(sample)
     return samples
 
@@ -422,6 +435,7 @@ def search(
         "objective": OBJECTIVE_VERSION,
         "x0": [float(v) for v in start],
         "tau_limit": tau_limit,
+        "sim4_auto": AUTO_SWITCHING,
         "seed": seed,
         "sigma0": sigma0,
         "popsize": popsize,
