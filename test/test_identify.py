@@ -298,3 +298,78 @@ def test_identified_model_fails_sim1_at_a_det_a_crossing_near_10_s():
     assert row["outcome"] == "diverged", row.get("reason")
     assert 10.0 < row["diverged_at"] < 11.0
     assert any(0.0 < row["diverged_at"] - c < 0.5 for c in row["det_a_crossings_s"]), row
+
+
+IDENTIFIED = MODELS / "identified_g003c06.json"
+HORIZON_S = 25.0  # the identification's (docs/identification.md, section 3)
+
+
+@pytest.fixture(scope="module")
+def identified_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    """The five scenarios on the identified model to the search's horizon, with bags."""
+    out = tmp_path_factory.mktemp("identified")
+    (rec,) = identify.evaluate_many(
+        [("g003c06", identify.read_params(IDENTIFIED))],
+        scenario_dir=SCENARIOS,
+        end_time=HORIZON_S,
+        workers=2,
+        bag_dir=out,
+    )
+    return rec, out / "g003c06"
+
+
+def _status(bag: Path) -> np.ndarray:
+    from jem_msgs_py import status as st
+    from jem_msgs_py.bag import BagReader
+
+    with BagReader(bag) as reader:
+        rows = [m.message.data for m in reader.decoded(["/jem/controller/status"])]
+    return np.array(rows).reshape(-1, st.SIZE)
+
+
+def _modes(bag: Path) -> list[tuple[float, str]]:
+    from jem_msgs_py.bag import BagReader
+
+    with BagReader(bag) as reader:
+        return [
+            (m.log_time_ns * 1e-9, m.message.data) for m in reader.decoded(["/jem/controller/mode"])
+        ]
+
+
+def test_identified_model_meets_the_five_outcomes(identified_runs) -> None:
+    """The paper's section 5 outcomes on the identified model, to the search's horizon,
+    from the runs' summaries (the objective's terms, each zero) and their bags."""
+    from jem_msgs_py import status as st
+
+    rec, bags = identified_runs
+    assert rec["f"] == 0.0 and all(identify.outcomes(rec["terms"]).values()), rec["terms"]
+    summaries = {n: json.loads((bags / n / "summary.json").read_text()) for n in identify.SCENARIOS}
+    # Sim 1 (rmc) fails near 10 s, just past a det A sign change (from its bag's status).
+    sim1 = summaries["sim1"]
+    assert 9.0 <= sim1["diverged_at"] <= 11.0
+    status = _status(bags / "sim1")
+    sign = np.sign(status[:, st.DET_A])
+    flips = status[1:, st.SIM_TIME][sign[1:] * sign[:-1] < 0]
+    assert len(flips) and 0.0 < sim1["diverged_at"] - flips[-1] <= 0.5, flips
+    # Sim 2 (vsc, 1 m) completes with small deflections.
+    assert summaries["sim2"]["completed"] and summaries["sim2"]["path_progress"] == 1.0
+    assert math.degrees(max(summaries["sim2"]["max_deflection_rad"])) < 0.5
+    # Sim 3 (vsc, 3 m) fails near 15 s where its switching measure is at its lowest,
+    # below 1e-3: the restricted vsc blowing up at det A = 0.
+    sim3 = summaries["sim3"]
+    assert 14.0 <= sim3["diverged_at"] <= 16.0 and sim3["path_progress"] < 1.0
+    status = _status(bags / "sim3")
+    k = int(np.argmin(status[:, st.MEASURE]))
+    assert status[k, st.MEASURE] < identify.MEASURE_SINGULAR
+    assert 0.0 <= sim3["diverged_at"] - status[k, st.SIM_TIME] <= 0.5
+    sim3_deflection = max(sim3["max_deflection_rad"])
+    # Sim 4 (mcc from 8 to 15 s) and sim4_auto pass the singularity and complete the 3 m
+    # path with deflections no larger than Sim 3's; each spends a stretch in mcc.
+    for name in ("sim4", "sim4_auto"):
+        summary = summaries[name]
+        assert summary["completed"] and summary["path_progress"] == 1.0, name
+        assert max(summary["max_deflection_rad"]) <= sim3_deflection, name
+        assert summary["switch_intervals"], name
+        assert any(mode == "mcc" for _, mode in _modes(bags / name)), name
+    t_in, t_out = summaries["sim4"]["switch_intervals"][0]
+    assert t_in == pytest.approx(8.0) and t_out == pytest.approx(15.0, abs=2e-3)
