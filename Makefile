@@ -64,19 +64,23 @@ robustness: install
 	for s in $(ROBUST); do $(BIN)/jem_sweep run params/sweeps/robust_$$s.yaml --out bags/robustness/$$s || exit 1; done
 	$(BIN)/jem_sweep report $(foreach s,$(ROBUST),bags/robustness/$(s)) --out docs/figures/robustness --title "Robustness to controller-model errors"
 
-# The identification of docs/identification.md, its second search: CMA-ES over the model's
-# free parameters from each committed start (params/models), 5 scenario runs per evaluation
-# on the sweep engine; then each search's best model to 40 s. Resumable: rerun to go on.
+# The identification of docs/identification.md, its second search (section 6): CMA-ES over
+# the model's free parameters from each committed start (params/models), 5 scenario runs per
+# evaluation on the sweep engine, then the refinement from the best of the first start and
+# the identified model's five runs to 40 s. Resumable: rerun to go on.
 IDENTIFY_BUDGET ?= 480
 IDENTIFY_WORKERS ?= 2
 IDENTIFY_STARTS := identified_g038c11 start_g036c01
+IDENTIFY := $(BIN)/jem_identify search --end-time 25 --workers $(IDENTIFY_WORKERS)
 identify: install
 	for m in $(IDENTIFY_STARTS); do \
-	  $(BIN)/jem_identify search --out bags/identify_v2/from_$${m#*_} --x0 params/models/$$m.json \
-	    --budget $(IDENTIFY_BUDGET) --sigma0 0.1 --end-time 25 --workers $(IDENTIFY_WORKERS) || exit 1; \
-	  $(BIN)/jem_identify evaluate --params bags/identify_v2/from_$${m#*_}/best.json \
-	    --out bags/identify_v2/from_$${m#*_}/best --workers $(IDENTIFY_WORKERS) || exit 1; \
+	  $(IDENTIFY) --out bags/identify_v2/from_$${m#*_} --x0 params/models/$$m.json \
+	    --budget $(IDENTIFY_BUDGET) --sigma0 0.1 || exit 1; \
 	done
+	$(IDENTIFY) --out bags/identify_v2/from_g032c07 --x0 params/models/start_g032c07.json \
+	  --budget 144 --sigma0 0.02
+	$(BIN)/jem_identify evaluate --params params/models/identified_g003c06.json \
+	  --out bags/identify_v2/g003c06 --workers $(IDENTIFY_WORKERS)
 
 # A small real sweep (8 runs of 6 s): its table and figures in bags/sweep_demo.
 sweep-demo: install
