@@ -51,7 +51,7 @@ bench: install
 # All five scenarios (offline, bitwise equal to the ROS graph), the figures of
 # docs/results.md and its table: on the shipped model with the printed laws, then on the
 # best identified model with the laws in restricted_printed (fig*_identified_*.png).
-IDENTIFIED ?= params/models/identified_g038c11.json
+IDENTIFIED ?= params/models/identified_g003c06.json
 results: install
 	$(BIN)/python docs/scripts/reproduce.py
 	$(BIN)/python docs/scripts/reproduce.py --params $(IDENTIFIED) --label identified

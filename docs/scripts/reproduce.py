@@ -2,7 +2,7 @@
 
     python docs/scripts/reproduce.py [--graph] [--bags bags] [--figures docs/figures]
         [--end-time S]
-    python docs/scripts/reproduce.py --params params/models/identified_g038c11.json
+    python docs/scripts/reproduce.py --params params/models/identified_g003c06.json
         [--label identified] [--bags bags] [--figures docs/figures] [--end-time S]
 
 Runs every scenario with ``jem_sim run`` (offline by default, bitwise equal to the
