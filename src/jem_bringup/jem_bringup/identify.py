@@ -3,8 +3,9 @@
 The free numbers of the model are :data:`jem_description.geometry.PARAMETERS` (each bounded
 so that the public facts of docs/model.md hold). One *evaluation* of a parameter vector runs
 the five scenarios (Sims 1-4 and sim4_auto, offline, compiled core) with the generated URDF
-as the plant's and the controller's model and the laws in the null-space form
-:data:`NULL_SPACE`, and scores them with :func:`objective`: a sum of smooth penalty terms,
+as the plant's and the controller's model, the laws in the null-space form
+:data:`NULL_SPACE` and sim4_auto switching at :data:`AUTO_SWITCHING`, and scores them with
+:func:`objective`: a sum of smooth penalty terms,
 zero when all five outcomes of the paper hold. :func:`search` minimises it with CMA-ES over
 the normalised box, each generation's runs on the sweep engine
 (:func:`jem_bringup.sweep.run_samples`); every evaluation is appended to
