@@ -19,12 +19,14 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from types import SimpleNamespace
 
 import numpy as np
 
 from jem_description.model import Q0, load_model
 from jem_dynamics_sim.cycle_stats import LatenessHistogram
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
+from jem_msgs_py import rt_sched
 
 PERIOD_NS = 1_000_000  # the plant's 1 kHz
 # ``run()`` arguments of a smoke run (``--smoke``, ``run_all.py --smoke``).
@@ -57,15 +59,6 @@ def _loop(seconds: float, work: Callable[[], None]) -> dict[str, float]:
     }
 
 
-def _fifo(priority: int) -> str | None:
-    """SCHED_FIFO for this thread; None if set, else why not."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as exc:
-        return str(exc)
-    return None
-
-
 def run(seconds: float = 10.0, rt_priority: int = 50) -> dict:
     """Lateness figures [us] of the bare and the plant-step loop, normal scheduler first,
     then SCHED_FIFO at ``rt_priority`` (0: not tried; refused: the reason)."""
@@ -81,7 +74,9 @@ def run(seconds: float = 10.0, rt_priority: int = 50) -> dict:
         results[name] = _loop(seconds, work)
     results["host_jitter_p99_us"] = results["bare"]["p99_us"]
     if rt_priority > 0:
-        refused = _fifo(rt_priority)
+        # The nodes' own request (jem_msgs_py.rt_sched), so the bench meets the same refusals.
+        quiet = SimpleNamespace(info=lambda _m: None, warning=lambda _m: None)
+        refused = rt_sched.apply(rt_sched.RtSettings(priority=rt_priority), quiet)
         if refused is None:
             try:
                 for name, work in loops.items():
