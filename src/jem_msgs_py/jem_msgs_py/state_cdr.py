@@ -52,15 +52,15 @@ class JointStateBytes:
     def read(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray, np.ndarray] | None:
         """(stamp [ns], position, velocity, effort), or None when ``data`` has another
         layout or a non-finite value (then use the message and its checks)."""
-        if len(data) != self._size:
+        stamp = self.stamp(data)
+        if stamp is None:
             return None
         if not np.array_equal(np.frombuffer(data, np.uint8)[self._fixed], self._expected):
             return None
-        sec, nanosec = _STAMP.unpack_from(data, self._stamp_at)
         pos, vel, eff = (
             np.frombuffer(data, "<f8", count, offset).astype(np.float64)
             for offset, count in self._arrays
         )
         if not (np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(eff).all()):
             return None
-        return sec * 1_000_000_000 + nanosec, pos, vel, eff
+        return stamp, pos, vel, eff

@@ -309,13 +309,13 @@ class RateSchedule:
         return stamp_ns - self._first_ns >= self._next_ns
 
     def due(self, stamp_ns: int) -> bool:
+        if not self.would_be_due(stamp_ns):
+            return False
         if self.period_ns == 0:
             return True
         if self._first_ns is None:
             self._first_ns = stamp_ns
         since = stamp_ns - self._first_ns
-        if since < self._next_ns:
-            return False
         self._next_ns = (since // self.period_ns + 1) * self.period_ns
         return True
 
