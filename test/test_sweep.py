@@ -225,23 +225,29 @@ def kill_worker_once(sample: dict[str, Any]) -> dict[str, Any]:
 
 
 def test_a_crashed_worker_is_retried_and_never_ends_the_sweep(tmp_path: Path) -> None:
+    # One worker holds all three tasks, "always" first: each of its kills is charged by Dask
+    # to the bystanders too, so they are given up with it, and must be run again alone.
     samples = [
-        {"id": "once", "scenario": SIM2, "values": {"marker": str(tmp_path / "once")}},
         {
             "id": "always",
             "scenario": SIM2,
             "values": {"marker": str(tmp_path / "always"), "always": True},
         },
+        {"id": "once", "scenario": SIM2, "values": {"marker": str(tmp_path / "once")}},
         {"id": "fine", "scenario": SIM2, "values": {"marker": str(tmp_path / "fine")}},
     ]
     (tmp_path / "fine").write_text("")
-    rows = engine.run_samples(samples, task=kill_worker_once, workers=2)
+    seen: list[str] = []
+    rows = engine.run_samples(
+        samples, task=kill_worker_once, workers=1, on_row=lambda r: seen.append(r["id"])
+    )
     by_id = {r["id"]: r for r in rows}
     assert by_id["once"]["outcome"] == "completed"
     assert by_id["once"]["pid"] != int((tmp_path / "once").read_text())  # a new worker ran it
     assert by_id["fine"]["outcome"] == "completed"
     assert by_id["always"]["outcome"] == "crashed"
     assert "KilledWorker" in by_id["always"]["reason"]
+    assert sorted(seen) == ["always", "fine", "once"]  # each row reported once
 
 
 def test_run_sample_in_process_gives_an_error_row_for_an_unknown_parameter() -> None:

@@ -10,6 +10,12 @@ Failure model: a task that raises or a run that diverges is a row (the task reco
 a worker process that dies (killed, segfault, out of memory) is restarted by its nanny and
 its task rescheduled, up to :data:`ALLOWED_FAILURES` times; a task that kills every worker
 it lands on becomes a row with ``outcome = "crashed"``. Nothing of this ends the sweep.
+
+Dask charges a dead worker to every task assigned to it, not only to the one that killed
+it, so a sample that kills its workers can use up the allowed failures of a bystander
+queued beside it. A sample given up that way (``KilledWorker``) is therefore run again
+alone on the cluster, once the others are done: there, only its own crashes count, and
+``crashed`` means that the sample itself kills its workers.
 """
 
 from __future__ import annotations
@@ -98,6 +104,43 @@ def _crashed_row(sample: Mapping[str, Any], exc: BaseException) -> Row:
     return row
 
 
+def _run_on(
+    client: Any,
+    task: Task,
+    samples: Sequence[Mapping[str, Any]],
+    indices: Iterable[int],
+    tag: str,
+    finish: Callable[[int, Row], None],
+    *,
+    rerun: bool = True,
+) -> list[int]:
+    """Run ``samples[i]`` for ``i`` in ``indices`` on ``client``, calling ``finish(i, row)``
+    as each row arrives. With ``rerun``, a sample given up because its workers died is not
+    finished but returned (in order), to be run again alone."""
+    from distributed import KilledWorker, as_completed
+
+    futures = {
+        client.submit(task, dict(samples[i]), key=f"jem-sample-{tag}-{i}", pure=False): i
+        for i in indices
+    }
+    killed = []
+    for future in as_completed(futures):
+        i = futures[future]
+        try:
+            row = future.result()
+        except KilledWorker as exc:
+            if rerun:
+                killed.append(i)
+                future.release()
+                continue
+            row = _crashed_row(samples[i], exc)
+        except Exception as exc:  # a task that raised
+            row = _crashed_row(samples[i], exc)
+        finish(i, row)
+        future.release()
+    return sorted(killed)
+
+
 def run_samples(
     samples: Sequence[Mapping[str, Any]],
     *,
@@ -113,14 +156,13 @@ def run_samples(
     ``on_row(row)`` is called in this process as each row arrives (progress, checkpoints).
     ``task`` must be importable by the workers (a module-level function) and should record
     its own failures in its row, as ``run_sample`` does; one that raises, or kills every
-    worker it runs on, gives a row with ``outcome = "crashed"``.
+    worker it runs on, gives a row with ``outcome = "crashed"``; a sample given up by Dask
+    because its workers died is run once more alone before it is called crashed.
 
     Raises:
         EngineError: the cluster cannot be started or reached.
         ValueError: two samples share an id.
     """
-    from distributed import as_completed
-
     ids = [str(s.get("id", "")) for s in samples]
     if len(set(ids)) != len(ids):
         dup = next(i for i in ids if ids.count(i) > 1)
@@ -129,22 +171,17 @@ def run_samples(
         return []
     client = _client(address, workers)
     rows: dict[int, Row] = {}
+
+    def finish(i: int, row: Row) -> None:
+        rows[i] = row
+        if on_row is not None:
+            on_row(row)
+
     try:
         stamp = time.time_ns()  # keys unique per call: a cluster may hold an earlier run's
-        futures = {
-            client.submit(task, dict(s), key=f"jem-sample-{stamp}-{i}", pure=False): i
-            for i, s in enumerate(samples)
-        }
-        for future in as_completed(futures):
-            i = futures[future]
-            try:
-                row = future.result()
-            except Exception as exc:  # KilledWorker, or a task that raised
-                row = _crashed_row(samples[i], exc)
-            rows[i] = row
-            if on_row is not None:
-                on_row(row)
-            future.release()
+        killed = _run_on(client, task, samples, range(len(samples)), f"{stamp}", finish)
+        for i in killed:  # alone on the cluster: only its own crashes count now
+            _run_on(client, task, samples, [i], f"{stamp}-alone", finish, rerun=False)
     finally:
         cluster = getattr(client, "cluster", None)
         client.close()
