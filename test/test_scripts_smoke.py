@@ -328,6 +328,24 @@ def test_mcc_study_on_a_parameter_file_smoke() -> None:
     assert re.search(rf"^last sample 0.04 s: det A {NUMBER}", out, re.M), out
 
 
+def test_mcc_study_power_balance_closes() -> None:
+    """The power into the macro vibration: measured = commanded + D_mc + coupling, and with
+    restricted_printed (which meets (22) for the null-space motion) commanded = vsc's
+    damping + the end-effector reaction. A term missed or mis-signed breaks one of the two."""
+    model = REPO_ROOT / "params" / "models" / "identified_g003c06.json"
+    args = ["--params", str(model), "--end-time", "1", "--sample-every", "1"]
+    out = _run(STUDY / "mcc_study.py", *args).stdout
+    cell = r"-?\d+(?:\.\d+)?(?:e[-+]\d+)?"
+    assert "   measured  commanded" in out, out
+    table = out.split("   measured  commanded", 1)[1]  # the power table, after its header
+    row = re.search(rf"^ +0 - +5 s((?: +{cell}){{6}})$", table, re.M)
+    assert row, out
+    measured, commanded, vsc, ee, d_mc, coupling = (float(c) for c in row.group(1).split())
+    assert abs(measured) > 1e-4 and abs(ee) > 1e-4, out  # not a balance of zeros
+    assert measured == pytest.approx(commanded + d_mc + coupling, rel=0.03), out
+    assert commanded == pytest.approx(vsc + ee, rel=0.03), out
+
+
 def test_mcc_study_tau_limit_lets_the_run_go_on_to_the_plant_bound() -> None:
     """--tau-limit: the restricted Sim 2 (shipped model) diverges at 0.023 s on the 100 N m
     check; lifted, it runs on until the plant refuses an effort beyond 10 kN m."""

@@ -14,11 +14,15 @@ without ROS or bag (the braked arm, the configured backends), and samples every
   has H_Mm^T qdd_M. With qdd from central differences of the sampled velocities, the script
   reports |H_Mm^T qdd_M| / |H_m qdd_m| and the momentum-rate error it leaves,
   |d/dt p_m,yz - W_m^ref| against |W_m^ref| (eq. (20));
-- the deflections of j2, j3 (motor side held at q0) in 5 s windows, to show where they grow.
-
-``--params FILE`` runs the model of a parameter file (the format ``jem_identify evaluate
---params`` reads) with the laws in ``restricted_printed``, as the identification runs it
-(:func:`jem_bringup.identify.model_urdf` and :func:`~jem_bringup.identify.with_model`).
+- the deflections of j2, j3 (motor side held at q0) in 5 s windows, to show where they grow;
+- the power the mini arm feeds into the macro arm's vibration, qd_M' f with f = -(H_Mm qdd_m
+  + dH_Mm qd_m) its push on the macro rows of (17): measured (qdd by central differences),
+  and what the law commands (qdd_m^ref, recovered from the torque). The command holds the
+  damping vsc asks for, -qd_M' G_M qd_M (22), and the reaction -qd_M' H_Mm J_m^+ dV_e^ref
+  of the commanded end-effector acceleration, which the printed and restricted_printed forms
+  leave. The plant adds two terms that qdd_m^ref does not contain: the control damping's
+  reaction -qd_M' H_Mm H_m^-1 D_mc' qd_m (eq. (28)) and the neglected coupling, qd_M' H_Mm
+  H_m^-1 H_Mm^T qdd_M; measured = commanded + these two. Negative damps the vibration.
 
 Run::
 
@@ -44,6 +48,7 @@ from jem_bringup.runner.plant_setup import plant_setup
 from jem_bringup.runner.scenario import Scenario
 from jem_bringup.sweep.sample import sample_scenario
 from jem_controller.controller import Controller
+from jem_controller.laws.base import ee_reference_acceleration, right_pinv
 from jem_controller.controller_params import build_config, resolve_values
 from jem_controller.quantities import QuantityEvaluator
 from jem_description.model import Q0
@@ -87,7 +92,7 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
         if out.switched and ctrl.mode == Mode.MCC:
             hold = np.array(ctrl.events[-1].momentum_hold)
         if pending is not None:
-            pt, pq, pv, pmode, pprev, phold, pstatus = pending
+            pt, pq, pv, pmode, pprev, phold, pstatus, ptau = pending
             qdd = (v - pprev) / (2.0 * dt)  # central difference at the sampled step
             Q = evaluator.evaluate(pq, pv)
             pin.forwardKinematics(setup.model, data, pq)
@@ -100,6 +105,21 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
             # What the restricted vsc inverts: sigma_min of H_Mm N_J (zero where det A = 0).
             n_j = np.eye(9) - np.linalg.pinv(Q.J_m) @ Q.J_m
             sigma_hn = np.linalg.svd(Q.H_Mm @ n_j, compute_uv=False)[-1]
+            # Power into the macro vibration [W]: measured, commanded and split (docstring).
+            qd_M, qd_m = pv[:3], pv[3:]
+            gains = config.gains
+            qdd_ref = np.linalg.solve(Q.H_m, ptau - (gains.D_m + gains.d_mc_signed) * qd_m - Q.c_m)
+            ee_acc = ee_reference_acceleration(Q, ctrl.path(pt), gains)
+            coupling = Q.H_Mm @ np.linalg.solve(Q.H_m, Q.H_Mm.T @ qdd[:3])
+            control_damping = Q.H_Mm @ np.linalg.solve(Q.H_m, gains.d_mc_signed * qd_m)
+            powers = [
+                -float(qd_M @ (Q.H_Mm @ qdd[3:] + Q.dH_Mm_qd)),
+                -float(qd_M @ (Q.H_Mm @ qdd_ref + Q.dH_Mm_qd)),
+                -float(qd_M @ (gains.G_M * qd_M)),
+                -float(qd_M @ (Q.H_Mm @ (right_pinv(Q.J_m) @ ee_acc))),
+                -float(qd_M @ control_damping),
+                float(qd_M @ coupling),
+            ]
             rows.append(
                 [
                     pt,
@@ -115,11 +135,13 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
                     float(pstatus[st.DET_A]),
                     float(pstatus[st.TAU_MAX_ABS]),
                     float(sigma_hn),
+                    *powers,
                 ]
             )
             pending = None
         if k % every == 0 and k > 0:
-            pending = (t, q, v, int(ctrl.mode), prev_v, hold.copy(), out.status.copy())
+            tau = setup.applied_tau(out.tau)  # what the plant applies over the next step
+            pending = (t, q, v, int(ctrl.mode), prev_v, hold.copy(), out.status.copy(), tau)
         prev_v = v
         if out.diverged is not None:
             end = f"diverged: {out.diverged}"
@@ -134,6 +156,7 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
     cols = ["t", "mode", "px", "py", "pz", "pbx", "pby", "pbz", "ptx", "pty", "ptz"]
     cols += ["d1", "d2", "d3"]
     cols += ["neg", "inert", "rate_err", "w_ref", "det_a", "tau_max", "sigma_hn"]
+    cols += ["p_measured", "p_commanded", "p_vsc", "p_ee_reaction", "p_d_mc", "p_coupling"]
     arr = np.array(rows) if rows else np.zeros((0, len(cols)))
     return {c: arr[:, i] for i, c in enumerate(cols)} | {"events": ctrl.events, "end": end}
 
@@ -181,6 +204,24 @@ def report(s: dict[str, np.ndarray]) -> None:
                 f"  {lo:4.0f} - {lo + 5:4.0f} s {np.abs(s['d2'][w]).max():10.3f} "
                 f"{np.abs(s['d3'][w]).max():7.3f} {flips:6d} {np.abs(s['det_a'][w]).min():13.4g}"
                 f" {s['sigma_hn'][w].min():10.4g} {s['tau_max'][w].max():12.4g}"
+            )
+    print(
+        "power into the macro vibration per 5 s window, mean [W]: measured = commanded + D_mc"
+        " + coupling; of the command: vsc's -qd_M' G_M qd_M (vsc samples), end-effector reaction"
+    )
+    print("   window [s]   measured  commanded       vsc  ee react.      D_mc  coupling")
+    vsc = s["mode"] == float(Mode.VSC)
+    for lo in np.arange(0.0, t.max() if len(t) else 0.0, 5.0):
+        w = (t >= lo) & (t < lo + 5.0)
+        if w.any():
+            damp = f"{s['p_vsc'][w & vsc].mean():9.3g}" if (w & vsc).any() else f"{'-':>9}"
+            cells = [s[k][w].mean() for k in ("p_measured", "p_commanded")]
+            cells2 = [s[k][w].mean() for k in ("p_ee_reaction", "p_d_mc", "p_coupling")]
+            print(
+                f"  {lo:4.0f} - {lo + 5:4.0f} s"
+                + "".join(f" {c:10.3g}" for c in cells)
+                + f" {damp}"
+                + "".join(f" {c:10.3g}" for c in cells2)
             )
     sign = np.sign(s["det_a"])
     flips = t[1:][sign[1:] * sign[:-1] < 0]
