@@ -136,6 +136,36 @@ def test_samples_carry_the_torque_limit_and_sim4_autos_thresholds():
     assert merged["controller"]["urdf_path"] == "m.urdf"
 
 
+def test_controller_overrides_are_set_last_in_every_sample():
+    x = geometry.nominal()
+    overrides = identify.controller_overrides(
+        ["gains.G_M=[2000, 2000, 2000]", "switching.exit_above=5e-3"], SCENARIOS
+    )
+    assert overrides == {"gains.G_M": [2000, 2000, 2000], "switching.exit_above": 5e-3}
+    for s in identify.samples_of("e", x, SCENARIOS, 1.0, tau_limit=5000, controller=overrides):
+        assert s["controller"]["gains.G_M"] == [2000, 2000, 2000]
+        assert s["controller"]["divergence.tau_limit"] == 5000.0
+        assert s["controller"]["switching.exit_above"] == 5e-3  # wins over AUTO_SWITCHING
+        if s["id"] == "e/sim4_auto":
+            assert s["controller"]["switching.enter_below"] == 1e-3
+    assert identify.controller_overrides([], SCENARIOS) == {}
+
+
+def test_evaluate_runs_with_a_controller_override(tmp_path):
+    # A divergence check's limit no run can meet shows that the override reaches every run.
+    out = tmp_path / "tight"
+    res = _cli(
+        "evaluate", "--out", str(out), "--end-time", "0.05", "--scenarios", str(SCENARIOS),
+        "--set", "divergence.tau_limit=1e-6",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    rec = json.loads((out / "evaluation.json").read_text())
+    assert rec["controller"] == {"divergence.tau_limit": 1e-6}
+    for name in identify.SCENARIOS:
+        row = rec["rows"][name]
+        assert row["outcome"] == "diverged" and "limit 1e-06 N m" in row["reason"], row
+
+
 def test_a_run_that_raised_dominates():
     rows = _paper()
     rows["sim2"] = {"outcome": "error", "reason": "boom"}
@@ -231,6 +261,10 @@ def test_urdf_of_a_parameter_file_loads(tmp_path):
         (["evaluate", "--out", "X", "--params", "BAD"], ["--params"]),
         (["search", "--out", "X", "--budget", "2", "--x0", "BAD"], ["--x0", "boom_split"]),
         (["evaluate", "--out", "X", "--tau-limit", "0"], ["--tau-limit"]),
+        (["evaluate", "--out", "X", "--set", "gains.G_M"], ["--set", "NAME=VALUE"]),
+        (["evaluate", "--out", "X", "--set", "gains.G_M=[1,2"], ["--set", "YAML"]),
+        (["evaluate", "--out", "X", "--set", "gains.GM=[1,1,1]"], ["--set", "gains.GM"]),
+        (["evaluate", "--out", "X", "--set", "gains.G_M=[1,1]"], ["--set", "gains.G_M", "3"]),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
@@ -242,6 +276,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and all(w in lines[0] for w in words), res.stderr
+    if "--set" in args:
+        assert not (tmp_path / "X").exists()  # refused before anything is written
 
 
 def test_evaluate_writes_its_record_and_a_bag_per_scenario(tmp_path):

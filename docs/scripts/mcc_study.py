@@ -48,8 +48,8 @@ from jem_bringup.runner.plant_setup import plant_setup
 from jem_bringup.runner.scenario import Scenario
 from jem_bringup.sweep.sample import sample_scenario
 from jem_controller.controller import Controller
-from jem_controller.laws.base import ee_reference_acceleration, right_pinv
 from jem_controller.controller_params import build_config, resolve_values
+from jem_controller.laws.base import ee_reference_acceleration, right_pinv
 from jem_controller.quantities import QuantityEvaluator
 from jem_description.model import Q0
 from jem_dynamics_sim.brakes import BrakedArm

@@ -180,11 +180,13 @@ def samples_of(
     null_space: str = NULL_SPACE,
     bag_dir: str | os.PathLike[str] | None = None,
     tau_limit: float | None = None,
+    controller: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """The five engine samples of one evaluation (ids ``EVAL/SCENARIO``); with ``bag_dir``
     each run writes its bag and ``summary.json`` to ``bag_dir/SCENARIO``; ``tau_limit``
     replaces the scenarios' divergence check torque limit [N m]. sim4_auto switches at
-    :data:`AUTO_SWITCHING`."""
+    :data:`AUTO_SWITCHING`. ``controller``: controller parameters (dotted names,
+    ``gains.G_M``) set in every scenario, last (they win over the two above)."""
     samples: list[dict[str, Any]] = []
     for name in SCENARIOS:
         sample: dict[str, Any] = {
@@ -196,11 +198,12 @@ def samples_of(
         }
         if bag_dir is not None:
             sample["bag"] = str(Path(bag_dir) / name)
-        controller: dict[str, float] = dict(AUTO_SWITCHING) if name == "sim4_auto" else {}
+        overrides: dict[str, Any] = dict(AUTO_SWITCHING) if name == "sim4_auto" else {}
         if tau_limit is not None:
-            controller["divergence.tau_limit"] = float(tau_limit)
-        if controller:
-            sample["controller"] = controller
+            overrides["divergence.tau_limit"] = float(tau_limit)
+        overrides.update(controller or {})
+        if overrides:
+            sample["controller"] = overrides
         samples.append(sample)
     return samples
 
@@ -347,6 +350,7 @@ def evaluate_many(
     on_eval: Callable[[dict[str, Any]], None] | None = None,
     bag_dir: str | os.PathLike[str] | None = None,
     tau_limit: float | None = None,
+    controller: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate ``(eval_id, x)`` pairs through the sweep engine; one record per candidate.
 
@@ -354,7 +358,8 @@ def evaluate_many(
     ``terms`` (:func:`objective`), ``rows`` (the five rows, by scenario). ``on_eval`` sees
     each record as soon as its five runs are back. With ``bag_dir`` every run also writes
     its bag to ``bag_dir/EVAL_ID/SCENARIO`` (without it, no file: the search's way);
-    ``tau_limit`` replaces the scenarios' divergence check torque limit [N m].
+    ``tau_limit`` replaces the scenarios' divergence check torque limit [N m];
+    ``controller`` sets controller parameters in every run (:func:`samples_of`).
     """
     from jem_bringup.sweep import run_samples
     from jem_description import geometry
@@ -369,6 +374,7 @@ def evaluate_many(
             end_time,
             bag_dir=None if bag_dir is None else Path(bag_dir) / eid,
             tau_limit=tau_limit,
+            controller=controller,
         )
     ]
     xs = {eid: [float(v) for v in x] for eid, x in candidates}
@@ -652,6 +658,11 @@ def _parser() -> ArgumentParser:
         required=True,
         help="folder: evaluation.json and a bag per scenario (FOLDER/sim1, ...)",
     )
+    e.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", dest="overrides",
+        help="a controller parameter for every run, e.g. gains.G_M=[2000,2000,2000]"
+        " (VALUE in YAML; repeatable)",
+    )  # fmt: skip
     n = sub.add_parser("sensitivity", help="one-at-a-time scan around a parameter vector")
     n.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
     n.add_argument("--out", required=True, help="folder: sensitivity.json")
@@ -672,6 +683,50 @@ def _parser() -> ArgumentParser:
     u.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
     u.add_argument("--out", required=True, help="URDF file to write")
     return p
+
+
+def _numbers(value: Any) -> Any:
+    """YAML 1.1 reads ``1e-3`` (no dot) as a string; a string that is a float is one here."""
+    if isinstance(value, list):
+        return [_numbers(v) for v in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def controller_overrides(items: Sequence[str], scenario_dir: str | os.PathLike[str]) -> dict:
+    """``NAME=VALUE`` items as controller parameters (VALUE parsed as YAML), checked against
+    every scenario of ``scenario_dir`` as the controller node would check them.
+
+    Raises:
+        UserError: an item without ``=``, a VALUE that is not YAML, or a parameter the
+            controller refuses (unknown name, wrong size, out of range), in one line.
+    """
+    import yaml
+
+    from jem_bringup.sweep.sample import sample_scenario
+    from jem_controller.controller_params import build_config, resolve_values
+    from jem_msgs_py.params import ParamError
+
+    overrides: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise UserError(f"--set {item!r}: expected NAME=VALUE, e.g. gains.G_M=[2000,2000,2000]")
+        try:
+            overrides[name.strip()] = _numbers(yaml.safe_load(text))
+        except yaml.YAMLError as exc:
+            raise UserError(f"--set {item!r}: VALUE is not YAML ({type(exc).__name__})") from None
+    for name in SCENARIOS if overrides else ():
+        sample = {"scenario": str(Path(scenario_dir) / f"{name}.yaml"), "controller": overrides}
+        try:
+            build_config(resolve_values(sample_scenario(sample).controller))
+        except (ParamError, ValueError, TypeError) as exc:
+            raise UserError(f"--set: {name}: {exc}") from None
+    return overrides
 
 
 def _check_common(args: Any) -> None:
@@ -699,6 +754,7 @@ def _run(argv: Sequence[str] | None) -> int:
         out(f"{PROG}: {path}")
         return 0
     _check_common(args)
+    overrides = controller_overrides(getattr(args, "overrides", []), args.scenarios)
     folder = check_output_dir(args.out, "--out")
     folder.mkdir(parents=True, exist_ok=True)
     if args.command == "search":
@@ -753,7 +809,9 @@ def _run(argv: Sequence[str] | None) -> int:
         workers=args.workers,
         bag_dir=folder.parent,
         tau_limit=args.tau_limit,
+        controller=overrides,
     )
+    rec["controller"] = overrides
     (folder / "evaluation.json").write_text(json.dumps(json_safe(rec), indent=1) + "\n")
     for name in SCENARIOS:
         out(outcome_line(name, rec["rows"][name]))
