@@ -336,22 +336,31 @@ def test_identified_model_fails_sim1_at_a_det_a_crossing_near_10_s():
     assert any(0.0 < row["diverged_at"] - c < 0.5 for c in row["det_a_crossings_s"]), row
 
 
-IDENTIFIED = MODELS / "identified_g003c06.json"
-HORIZON_S = 25.0  # the identification's (docs/identification.md, section 3)
+# (model, horizon [s], the objective's terms it misses): g003c06 meets all five to the
+# identification's 25 s; g007c10 holds four over the paper's 40 s and misses Sim 2's 0.5 deg
+# encoding of "well under a degree" by 0.004 deg (docs/identification.md, section 6).
+IDENTIFIED = {
+    "g003c06": (MODELS / "identified_g003c06.json", 25.0, set()),
+    "g007c10": (MODELS / "identified_g007c10.json", 40.0, {"sim2.deflection"}),
+}
 
 
-@pytest.fixture(scope="module")
-def identified_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
-    """The five scenarios on the identified model to the search's horizon, with bags."""
+@pytest.fixture(scope="module", params=sorted(IDENTIFIED))
+def identified_runs(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[dict, Path, set[str]]:
+    """The five scenarios on an identified model to its horizon, with bags."""
+    name = request.param
+    path, horizon, misses = IDENTIFIED[name]
     out = tmp_path_factory.mktemp("identified")
     (rec,) = identify.evaluate_many(
-        [("g003c06", identify.read_params(IDENTIFIED))],
+        [(name, identify.read_params(path))],
         scenario_dir=SCENARIOS,
-        end_time=HORIZON_S,
+        end_time=horizon,
         workers=2,
         bag_dir=out,
     )
-    return rec, out / "g003c06"
+    return rec, out / name, misses
 
 
 def _status(bag: Path) -> np.ndarray:
@@ -373,12 +382,12 @@ def _modes(bag: Path) -> list[tuple[float, str]]:
 
 
 def test_identified_model_meets_the_five_outcomes(identified_runs) -> None:
-    """The paper's section 5 outcomes on the identified model, to the search's horizon,
-    from the runs' summaries (the objective's terms, each zero) and their bags."""
+    """The paper's section 5 outcomes on an identified model, to its horizon, from the
+    runs' summaries (the objective's terms, zero but the expected misses) and their bags."""
     from jem_msgs_py import status as st
 
-    rec, bags = identified_runs
-    assert rec["f"] == 0.0 and all(identify.outcomes(rec["terms"]).values()), rec["terms"]
+    rec, bags, misses = identified_runs
+    assert {k for k, v in rec["terms"].items() if v > 0} == misses, rec["terms"]
     summaries = {n: json.loads((bags / n / "summary.json").read_text()) for n in identify.SCENARIOS}
     # Sim 1 (rmc) fails near 10 s, just past a det A sign change (from its bag's status).
     sim1 = summaries["sim1"]
@@ -389,7 +398,8 @@ def test_identified_model_meets_the_five_outcomes(identified_runs) -> None:
     assert len(flips) and 0.0 < sim1["diverged_at"] - flips[-1] <= 0.5, flips
     # Sim 2 (vsc, 1 m) completes with small deflections.
     assert summaries["sim2"]["completed"] and summaries["sim2"]["path_progress"] == 1.0
-    assert math.degrees(max(summaries["sim2"]["max_deflection_rad"])) < 0.5
+    sim2_deg = math.degrees(max(summaries["sim2"]["max_deflection_rad"]))
+    assert sim2_deg < (1.0 if "sim2.deflection" in misses else identify.SIM2_DEFLECTION_DEG)
     # Sim 3 (vsc, 3 m) fails near 15 s where its switching measure is at its lowest,
     # below 1e-3: the restricted vsc blowing up at det A = 0.
     sim3 = summaries["sim3"]
