@@ -51,7 +51,7 @@ bench: install
 # All five scenarios (offline, bitwise equal to the ROS graph), the figures of
 # docs/results.md and its table: on the shipped model with the printed laws, then on the
 # best identified model with the laws in restricted_printed (fig*_identified_*.png).
-IDENTIFIED ?= params/models/identified_g003c06.json
+IDENTIFIED ?= params/models/identified_g007c10.json
 results: install
 	$(BIN)/python docs/scripts/reproduce.py
 	$(BIN)/python docs/scripts/reproduce.py --params $(IDENTIFIED) --label identified
@@ -66,12 +66,14 @@ robustness: install
 
 # The identification of docs/identification.md, its second search (section 6): CMA-ES over
 # the model's free parameters from each committed start (params/models), 5 scenario runs per
-# evaluation on the sweep engine, then the refinement from the best of the first start and
-# the identified model's five runs to 40 s. Resumable: rerun to go on.
+# evaluation on the sweep engine, then the refinement from the best of the first start, the
+# 40 s refinement and its two local searches, and the two identified models' five runs to
+# 40 s (several hours on 2 cores). Resumable: rerun to go on.
 IDENTIFY_BUDGET ?= 480
 IDENTIFY_WORKERS ?= 2
 IDENTIFY_STARTS := identified_g038c11 start_g036c01
 IDENTIFY := $(BIN)/jem_identify search --end-time 25 --workers $(IDENTIFY_WORKERS)
+IDENTIFY_40 := $(BIN)/jem_identify search --end-time 40 --workers $(IDENTIFY_WORKERS)
 identify: install
 	for m in $(IDENTIFY_STARTS); do \
 	  $(IDENTIFY) --out bags/identify_v2/from_$${m#*_} --x0 params/models/$$m.json \
@@ -81,6 +83,14 @@ identify: install
 	  --budget 144 --sigma0 0.02
 	$(BIN)/jem_identify evaluate --params params/models/identified_g003c06.json \
 	  --out bags/identify_v2/g003c06 --workers $(IDENTIFY_WORKERS)
+	$(IDENTIFY_40) --out bags/identify_v2/from_g003c06_40s \
+	  --x0 params/models/identified_g003c06.json --budget 504 --sigma0 0.02
+	$(IDENTIFY_40) --out bags/identify_v2/from_g020c09_40s \
+	  --x0 params/models/start_g020c09.json --budget 192 --sigma0 0.005
+	$(IDENTIFY_40) --out bags/identify_v2/from_g001c09_40s \
+	  --x0 params/models/start_g001c09.json --budget 144 --sigma0 0.002
+	$(BIN)/jem_identify evaluate --params params/models/identified_g007c10.json \
+	  --out bags/identify_v2/g007c10 --workers $(IDENTIFY_WORKERS)
 
 # A small real sweep (8 runs of 6 s): its table and figures in bags/sweep_demo.
 sweep-demo: install
