@@ -15,7 +15,7 @@ optimiser and goes on.
 Commands::
 
     jem_identify search --out DIR --budget N [--x0 FILE.json] [--end-time S] [--workers N]
-    jem_identify evaluate --out DIR [--params FILE.json] [--end-time S]
+    jem_identify evaluate --out DIR [--params FILE.json] [--end-time S] [--set NAME=VALUE ...]
     jem_identify urdf --params FILE.json --out FILE.urdf
     jem_identify sensitivity --params FILE.json --out DIR [--steps F ...] [--end-time S]
 
