@@ -51,7 +51,7 @@ bench: install
 # All five scenarios (offline, bitwise equal to the ROS graph), the figures of
 # docs/results.md and its table: on the shipped model with the printed laws, then on the
 # best identified model with the laws in restricted_printed (fig*_identified_*.png).
-IDENTIFIED ?= params/models/identified_g007c10.json
+IDENTIFIED ?= params/models/identified_g006c10.json
 results: install
 	$(BIN)/python docs/scripts/reproduce.py
 	$(BIN)/python docs/scripts/reproduce.py --params $(IDENTIFIED) --label identified
@@ -67,7 +67,7 @@ robustness: install
 # The identification of docs/identification.md, its second search (section 6): CMA-ES over
 # the model's free parameters from each committed start (params/models), 5 scenario runs per
 # evaluation on the sweep engine, then the refinement from the best of the first start, the
-# 40 s refinement and its two local searches, and the two identified models' five runs to
+# 40 s refinement and its three local searches, and the identified models' five runs to
 # 40 s (several hours on 2 cores). Resumable: rerun to go on.
 IDENTIFY_BUDGET ?= 480
 IDENTIFY_WORKERS ?= 2
@@ -91,6 +91,10 @@ identify: install
 	  --x0 params/models/start_g001c09.json --budget 144 --sigma0 0.002
 	$(BIN)/jem_identify evaluate --params params/models/identified_g007c10.json \
 	  --out bags/identify_v2/g007c10 --workers $(IDENTIFY_WORKERS)
+	$(IDENTIFY_40) --out bags/identify_v2/from_g007c10_40s \
+	  --x0 params/models/identified_g007c10.json --budget 192 --sigma0 0.01 --seed 13
+	$(BIN)/jem_identify evaluate --params params/models/identified_g006c10.json \
+	  --out bags/identify_v2/g006c10 --workers $(IDENTIFY_WORKERS)
 
 # A small real sweep (8 runs of 6 s): its table and figures in bags/sweep_demo.
 sweep-demo: install

@@ -336,22 +336,21 @@ def test_identified_model_fails_sim1_at_a_det_a_crossing_near_10_s():
     assert any(0.0 < row["diverged_at"] - c < 0.5 for c in row["det_a_crossings_s"]), row
 
 
-# (model, horizon [s], the objective's terms it misses): g003c06 meets all five to the
-# identification's 25 s; g007c10 holds four over the paper's 40 s and misses Sim 2's 0.5 deg
-# encoding of "well under a degree" by 0.004 deg (docs/identification.md, section 6).
+# model -> (file, horizon [s]): g003c06 meets all five to the identification's 25 s,
+# g006c10 over the paper's 40 s (docs/identification.md, section 6).
 IDENTIFIED = {
-    "g003c06": (MODELS / "identified_g003c06.json", 25.0, set()),
-    "g007c10": (MODELS / "identified_g007c10.json", 40.0, {"sim2.deflection"}),
+    "g003c06": (MODELS / "identified_g003c06.json", 25.0),
+    "g006c10": (MODELS / "identified_g006c10.json", 40.0),
 }
 
 
 @pytest.fixture(scope="module", params=sorted(IDENTIFIED))
 def identified_runs(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> tuple[dict, Path, set[str]]:
+) -> tuple[dict, Path, float]:
     """The five scenarios on an identified model to its horizon, with bags."""
     name = request.param
-    path, horizon, misses = IDENTIFIED[name]
+    path, horizon = IDENTIFIED[name]
     out = tmp_path_factory.mktemp("identified")
     (rec,) = identify.evaluate_many(
         [(name, identify.read_params(path))],
@@ -360,7 +359,7 @@ def identified_runs(
         workers=2,
         bag_dir=out,
     )
-    return rec, out / name, misses
+    return rec, out / name, horizon
 
 
 def _status(bag: Path) -> np.ndarray:
@@ -383,11 +382,11 @@ def _modes(bag: Path) -> list[tuple[float, str]]:
 
 def test_identified_model_meets_the_five_outcomes(identified_runs) -> None:
     """The paper's section 5 outcomes on an identified model, to its horizon, from the
-    runs' summaries (the objective's terms, zero but the expected misses) and their bags."""
+    runs' summaries (the objective's terms, each zero) and their bags."""
     from jem_msgs_py import status as st
 
-    rec, bags, misses = identified_runs
-    assert {k for k, v in rec["terms"].items() if v > 0} == misses, rec["terms"]
+    rec, bags, horizon = identified_runs
+    assert rec["f"] == 0.0 and all(identify.outcomes(rec["terms"]).values()), rec["terms"]
     summaries = {n: json.loads((bags / n / "summary.json").read_text()) for n in identify.SCENARIOS}
     # Sim 1 (rmc) fails near 10 s, just past a det A sign change (from its bag's status).
     sim1 = summaries["sim1"]
@@ -399,7 +398,7 @@ def test_identified_model_meets_the_five_outcomes(identified_runs) -> None:
     # Sim 2 (vsc, 1 m) completes with small deflections.
     assert summaries["sim2"]["completed"] and summaries["sim2"]["path_progress"] == 1.0
     sim2_deg = math.degrees(max(summaries["sim2"]["max_deflection_rad"]))
-    assert sim2_deg < (1.0 if "sim2.deflection" in misses else identify.SIM2_DEFLECTION_DEG)
+    assert sim2_deg < identify.SIM2_DEFLECTION_DEG
     # Sim 3 (vsc, 3 m) fails near 15 s where its switching measure is at its lowest,
     # below 1e-3: the restricted vsc blowing up at det A = 0.
     sim3 = summaries["sim3"]
@@ -414,6 +413,7 @@ def test_identified_model_meets_the_five_outcomes(identified_runs) -> None:
     for name in ("sim4", "sim4_auto"):
         summary = summaries[name]
         assert summary["completed"] and summary["path_progress"] == 1.0, name
+        assert summary["sim_time_s"] == pytest.approx(horizon), name  # holds to the end
         assert max(summary["max_deflection_rad"]) <= sim3_deflection, name
         assert summary["switch_intervals"], name
         assert any(mode == "mcc" for _, mode in _modes(bags / name)), name
