@@ -103,7 +103,8 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
             p_rate = Q.H_bm @ qdd[3:] + Q.dH_bm_qd  # d/dt p_m [N]
             w_ref = config.gains.G_m * (phold[1:] - Q.p_m[1:])  # (20) [N]
             # What the restricted vsc inverts: sigma_min of H_Mm N_J (zero where det A = 0).
-            n_j = np.eye(9) - np.linalg.pinv(Q.J_m) @ Q.J_m
+            j_pinv = right_pinv(Q.J_m)  # the laws' right inverse, used twice below
+            n_j = np.eye(9) - j_pinv @ Q.J_m
             sigma_hn = np.linalg.svd(Q.H_Mm @ n_j, compute_uv=False)[-1]
             # Power into the macro vibration [W]: measured, commanded and split (docstring).
             qd_M, qd_m = pv[:3], pv[3:]
@@ -116,7 +117,7 @@ def run(scenario: Scenario, end_time: float, every: int) -> dict[str, Any]:
                 -float(qd_M @ (Q.H_Mm @ qdd[3:] + Q.dH_Mm_qd)),
                 -float(qd_M @ (Q.H_Mm @ qdd_ref + Q.dH_Mm_qd)),
                 -float(qd_M @ (gains.G_M * qd_M)),
-                -float(qd_M @ (Q.H_Mm @ (right_pinv(Q.J_m) @ ee_acc))),
+                -float(qd_M @ (Q.H_Mm @ (j_pinv @ ee_acc))),
                 -float(qd_M @ control_damping),
                 float(qd_M @ coupling),
             ]
