@@ -49,12 +49,13 @@ bench: install
 	$(BIN)/python bench/run_all.py
 
 # All five scenarios (offline, bitwise equal to the ROS graph), the figures of
-# docs/results.md and its table: on the shipped model with the printed laws, then on the
-# best identified model with the laws in restricted_printed (fig*_identified_*.png).
-IDENTIFIED ?= params/models/identified_g006c10.json
+# docs/results.md and its tables: on the default model (the identified geometry, laws in
+# restricted_printed), then on the public estimate with the printed laws
+# (params/scenarios/estimate, fig*_estimate_*.png). A candidate model of the identification:
+# docs/scripts/reproduce.py --params params/models/FILE.json (docs/identification.md).
 results: install
 	$(BIN)/python docs/scripts/reproduce.py
-	$(BIN)/python docs/scripts/reproduce.py --params $(IDENTIFIED) --label identified
+	$(BIN)/python docs/scripts/reproduce.py --scenarios params/scenarios/estimate --label estimate
 
 # The robustness study of docs/robustness.md: vsc, mcc and sim4_auto, 200 runs of 40 s each
 # under controller-model errors (params/sweeps/robust_*.yaml; about 10-30 min on 2 cores).

@@ -5,7 +5,7 @@ jem_controller:
   ros__parameters:
     law: vsc                      # rmc (25) | vsc (28) | mcc = vsc with mcc (18) switching
     backend: compiled             # compiled (C++ step) | reference (the Python modules, ~10x slower)
-    null_space: printed           # printed (24)/(27) | restricted (task priority) | restricted_printed
+    null_space: restricted_printed  # restricted_printed | restricted (task priority) | printed (24)/(27)
     gains:
       K_p: [1000.0, 1000.0, 1000.0, 50.0, 50.0, 50.0]   # [1/s^2] position (m), orientation (rad)
       K_d: [10.0, 10.0, 10.0, 20.0, 20.0, 20.0]         # [1/s]
@@ -24,14 +24,14 @@ jem_controller:
       t_in: 8.0                   # [s] manual
       t_out: 15.0                 # [s] manual
       measure: vs_sigma_ratio     # auto: normalised det A measure (docs/controller.md)
-      enter_below: 3.0e-5         # [-] auto: enter mcc below
-      exit_above: 1.0e-4          # [-] auto: leave mcc above
+      enter_below: 1.0e-3         # [-] auto: enter mcc below
+      exit_above: 3.0e-3          # [-] auto: leave mcc above
       min_dwell_s: 1.0            # [s] auto: minimum time between switches
     divergence:
       tau_limit: 100.0            # [N m] smallest URDF effort limit
       ee_pos_error_limit_m: 0.05  # [m]
       ee_ori_error_limit_rad: 0.2 # [rad]
-    urdf_path: ""                 # empty: the model shipped with jem_dynamics_sim
+    urdf_path: ""                 # file or package:// URI; empty: the default (identified) model
     use_motor_states: true        # pair each joint state with the motor state of its stamp
     state_timeout_ms: 500.0       # [ms] wall time without a state -> stop commanding (WARN)
     wait_for_subscribers: 0       # hold the first state until each output has N subscribers

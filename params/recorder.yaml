@@ -17,4 +17,4 @@ jem_recorder:
     reorder_window_s: 0.5      # [s of log time] held back, then written in log-time order
     transforms: true           # /tf, /tf_static, /robot_description from joint_states
     tf_rate_hz: 100.0          # [Hz] of sim time; 0: every joint state
-    urdf_path: ""              # empty: the shipped URDF
+    urdf_path: ""              # file or package:// URI; empty: the default model

@@ -5,4 +5,4 @@ jem_view:
     address: "127.0.0.1"       # loopback only; 0.0.0.0 serves every interface
     port: 8765                 # 0: any free port (printed at start)
     rate_hz: 50.0              # [Hz] most forwarded per 1 kHz topic
-    urdf_path: ""              # empty: the shipped URDF
+    urdf_path: ""              # file or package:// URI; empty: the default model

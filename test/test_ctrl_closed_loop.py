@@ -48,7 +48,9 @@ def test_vsc_tracks_the_first_second_of_sim2(model):
     st = np.array([o.status for o in outs])
     assert np.all(st[:, status.MODE] == Mode.VSC)
     assert st[:, status.EE_POS_ERROR].max() < 1e-5  # [m]
-    assert st[:, status.EE_ORI_ERROR].max() < 1e-4  # [rad]
+    # [rad]: 2.4e-4 on the default model, whose restricted_printed vsc tracks the
+    # orientation less tightly than the printed one did on the public estimate
+    assert st[:, status.EE_ORI_ERROR].max() < 1e-3
     # it moved along +z as planned: s(0.05) of the 20 s quintic times 1 m
     dz = outs[-1].ee_position_desired[2] - outs[0].ee_position_desired[2]
     assert dz == pytest.approx(10 * 0.05**3 - 15 * 0.05**4 + 6 * 0.05**5, rel=1e-9)

@@ -9,7 +9,7 @@ import pytest
 
 from jem_controller.measures import compute_measures, row_normalised, sigma_ratio
 from jem_controller.quantities import QuantityEvaluator, default_model, initial_configuration
-from jem_description.model import default_urdf_path, load_model
+from jem_description.model import estimate_urdf_path, load_model
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +54,8 @@ def test_normalised_measures_do_not_depend_on_units(evaluator):
 
 
 def _in_plane_z7_model(tmp_path):
-    """The model with the z6-z7 displacement in the arm's plane (the first estimate)."""
-    text = default_urdf_path().read_text()
+    """The public estimate with the z6-z7 displacement in the arm's plane (the first estimate)."""
+    text = estimate_urdf_path().read_text()
     origin = '<origin xyz="0.75 0.1 0" rpy="0 0 0"/>'  # j7, docs/model.md
     assert text.count(origin) == 1
     text = text.replace(origin, '<origin xyz="0.75 0 0.1" rpy="0 0 0"/>')
@@ -67,8 +67,8 @@ def _in_plane_z7_model(tmp_path):
 def test_in_plane_z6_z7_offset_makes_det_a_blind_at_the_start_pose(evaluator, tmp_path):
     """With every pitch axis parallel and the z6-z7 offset in the same plane, q0 is planar:
     [J_m; H_Mm] is singular by structure (docs/singularity-study.md), raw det A is rounding
-    noise. The shipped model displaces z7 out of that plane, so det A carries information,
-    while J_m is well conditioned in both.
+    noise. The public estimate and the default model displace z7 out of that plane, so det A
+    carries information (here on the default), while J_m is well conditioned in both.
     """
     planar = QuantityEvaluator(_in_plane_z7_model(tmp_path))
     m_planar = compute_measures(planar.evaluate(initial_configuration(), np.zeros(12)))

@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 from jem_description import geometry
+from jem_description.files import estimate_urdf_path
 from jem_description.model import JOINT_NAMES, Q0, TOOL_FRAME, load_model, total_mass
 
 
@@ -30,8 +31,8 @@ def _boxes(n_random: int = 12) -> list[np.ndarray]:
     return out
 
 
-def test_nominal_vector_reproduces_the_shipped_dynamics(tmp_path):
-    shipped = load_model()
+def test_nominal_vector_reproduces_the_public_estimate(tmp_path):
+    shipped = load_model(estimate_urdf_path())
     generated, _ = _load(tmp_path, geometry.nominal())
     d0, d1 = shipped.createData(), generated.createData()
     rng = np.random.default_rng(3)
@@ -50,7 +51,7 @@ def test_nominal_vector_reproduces_the_shipped_dynamics(tmp_path):
 
 def test_a_changed_vector_changes_the_dynamics(tmp_path):
     """The test above could not fail if the parameters did nothing."""
-    shipped = load_model()
+    shipped = load_model(estimate_urdf_path())
     x = geometry.nominal()
     x[geometry.NAMES.index("z67_angle")] = 0.7
     generated, _ = _load(tmp_path, x)
@@ -70,9 +71,7 @@ def test_public_facts_hold_in_the_box(tmp_path, k):
         for n, j in joints.items()
     }
     # Joint sequence and axes (and so every parallelism) are the shipped ones; all rpy zero.
-    shipped = {
-        j.get("name"): j for j in ET.parse(geometry.shipped_urdf_path()).getroot().iter("joint")
-    }
+    shipped = {j.get("name"): j for j in ET.parse(estimate_urdf_path()).getroot().iter("joint")}
     assert [model.names[i] for i in range(1, 13)] == list(JOINT_NAMES)
     for name, j in joints.items():
         assert j.find("origin").get("rpy") == "0 0 0"

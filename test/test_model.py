@@ -70,8 +70,25 @@ def test_q0_lies_within_the_joint_limits(model):
     assert np.all(model.upperPositionLimit >= Q0)
 
 
-def test_z6_and_z7_are_parallel_and_slightly_displaced(model):
+def _identified_z67_distance() -> float:
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "params" / "models" / "identified_g006c10.json"
+    return json.loads(path.read_text())["params"]["z67_distance"]
+
+
+@pytest.mark.parametrize(
+    ("urdf", "displacement"),
+    [
+        (None, _identified_z67_distance()),  # the default: the identified displacement
+        ("package://jem_description/urdf/jem_rms_sfa.urdf", 0.10),  # the estimate, model.md
+    ],
+    ids=["default", "estimate"],
+)
+def test_z6_and_z7_are_parallel_and_slightly_displaced(urdf, displacement):
     """Paper 4.1: the wrist-roll axis z6 and the SFA shoulder-roll axis z7 are parallel."""
+    model = load_model(urdf)
     data = model.createData()
     rng = np.random.default_rng(1)
     for _ in range(5):
@@ -86,7 +103,7 @@ def test_z6_and_z7_are_parallel_and_slightly_displaced(model):
         assert abs(abs(axes[0] @ axes[1]) - 1.0) < 1e-12
         offset = origins[1] - origins[0]
         distance = np.linalg.norm(offset - (offset @ axes[0]) * axes[0])
-        assert distance == pytest.approx(0.10, abs=1e-12)  # [m]
+        assert distance == pytest.approx(displacement, abs=1e-12)  # [m]
 
 
 def test_mini_arm_jacobian_is_well_conditioned_at_q0(model):
@@ -192,3 +209,48 @@ def test_inertias_are_the_solid_cylinders_drawn_as_visuals():
         assert a["ixy"] == a["ixz"] == a["iyz"] == 0.0
         checked += 1
     assert checked == 12
+
+
+def test_the_default_model_is_the_identified_geometry():
+    """The shipped default is exactly the URDF ``jem_identify urdf`` writes from the
+    identified parameter file, and differs from the public estimate only in its free numbers."""
+    import json
+    from pathlib import Path
+
+    from jem_description import geometry
+    from jem_description.files import IDENTIFIED_URDF, estimate_urdf_path
+
+    params = Path(__file__).parents[1] / "params" / "models" / "identified_g006c10.json"
+    x = geometry.vector(json.loads(params.read_text())["params"])
+    assert default_urdf_path().name == IDENTIFIED_URDF
+    assert default_urdf_path().read_text() == geometry.urdf_text(x)
+    assert estimate_urdf_path().read_text() != default_urdf_path().read_text()
+    assert geometry.urdf_text(geometry.nominal()) != default_urdf_path().read_text()
+
+
+def test_a_package_uri_names_a_packaged_model():
+    from jem_description.files import estimate_urdf_path, resolve_urdf_path
+
+    uri = "package://jem_description/urdf/jem_rms_sfa.urdf"
+    assert resolve_urdf_path(uri) == estimate_urdf_path()
+    assert resolve_urdf_path("") == resolve_urdf_path(None) == default_urdf_path()
+    estimate, default = load_model(uri), load_model()
+    assert pin.computeTotalMass(estimate) == pytest.approx(pin.computeTotalMass(default))
+    j7 = estimate.getJointId("j7")
+    assert not np.allclose(
+        estimate.jointPlacements[j7].translation, default.jointPlacements[j7].translation
+    )
+
+
+@pytest.mark.parametrize(
+    ("uri", "words"),
+    [
+        ("package://no_such_package/urdf/arm.urdf", ("no_such_package", "no package")),
+        ("package://jem_description", ("package://jem_description", "PACKAGE/RELATIVE")),
+        ("package://jem_description/urdf/none.urdf", ("none.urdf", "no such file")),
+    ],
+)
+def test_a_bad_package_uri_is_one_line(uri, words):
+    with pytest.raises(ModelError) as err:
+        load_model(uri)
+    _assert_one_line(err, *words)

@@ -230,6 +230,34 @@ def test_reproduce_smoke(tmp_path: Path) -> None:
         assert re.search(rf"^\| {name} \| \w+ \| completes \|", out, re.M), out
 
 
+def test_reproduce_on_the_estimate_folder_smoke(tmp_path: Path) -> None:
+    """--scenarios params/scenarios/estimate --label estimate: the public estimate's runs."""
+    figures, bags = tmp_path / "figures", tmp_path / "bags"
+    args = ["--scenarios", str(REPO_ROOT / "params" / "scenarios" / "estimate")]
+    args += ["--label", "estimate", "--end-time", "0.05", "--bags", str(bags)]
+    out = _run(STUDY / "reproduce.py", *args, "--figures", str(figures)).stdout
+    assert sorted(p.name for p in figures.iterdir()) == [
+        "fig4_estimate_sim1_vs_sim2.png",
+        "fig5_estimate_sim3_vs_sim4.png",
+        "fig5_estimate_sim3_vs_sim4_auto.png",
+    ]
+    for name in ("sim1", "sim2", "sim3", "sim4", "sim4_auto"):
+        assert list((bags / "estimate" / name).glob("*.mcap")), name
+        assert re.search(rf"^\| {name} \| \w+ \| completes \|", out, re.M), out
+
+
+def test_reproduce_refuses_a_folder_without_the_scenarios(tmp_path: Path) -> None:
+    (tmp_path / "sim1.yaml").write_text("jem_plant:\n  ros__parameters: {}\n")
+    res = subprocess.run(
+        [sys.executable, str(STUDY / "reproduce.py"), "--scenarios", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert res.returncode == 2 and "no sim2.yaml" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
 def test_reproduce_on_a_parameter_file_smoke(tmp_path: Path) -> None:
     """--params: the identified model's five runs, bags and figures under the label."""
     figures, bags = tmp_path / "figures", tmp_path / "bags"
@@ -347,9 +375,10 @@ def test_mcc_study_power_balance_closes() -> None:
 
 
 def test_mcc_study_tau_limit_lets_the_run_go_on_to_the_plant_bound() -> None:
-    """--tau-limit: the restricted Sim 2 (shipped model) diverges at 0.023 s on the 100 N m
-    check; lifted, it runs on until the plant refuses an effort beyond 10 kN m."""
-    args = ["--scenario", str(REPO_ROOT / "params" / "scenarios" / "sim2_restricted.yaml")]
+    """--tau-limit: the restricted Sim 2 on the public estimate diverges at 0.023 s on the
+    100 N m check; lifted, it runs on until the plant refuses an effort beyond 10 kN m."""
+    scenario = REPO_ROOT / "params" / "scenarios" / "estimate" / "sim2_restricted.yaml"
+    args = ["--scenario", str(scenario)]
     args += ["--end-time", "0.1"]
     checked = _run(STUDY / "mcc_study.py", *args).stdout
     assert re.search(r"^diverged: t=0\.0\d\d s: torque", checked, re.M), checked

@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if a.params is None:
             samples = run(sample_scenario(base), a.end_time, a.sample_every)
-            model = "shipped model, null_space as in the scenario"
+            model = "the scenario's model and null_space"
         else:
             x = identify.read_params(a.params)
             with identify.model_urdf(x) as urdf:

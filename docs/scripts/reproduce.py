@@ -1,21 +1,24 @@
 """Regenerate docs/results.md's numbers and figures: the paper's Sims 1-4 and sim4_auto.
 
-    python docs/scripts/reproduce.py [--graph] [--bags bags] [--figures docs/figures]
-        [--end-time S]
+    python docs/scripts/reproduce.py [--scenarios params/scenarios] [--label L] [--graph]
+        [--bags bags] [--figures docs/figures] [--end-time S]
     python docs/scripts/reproduce.py --params params/models/identified_g003c06.json
         [--label identified] [--bags bags] [--figures docs/figures] [--end-time S]
 
-Runs every scenario with ``jem_sim run`` (offline by default, bitwise equal to the
-ROS graph; ``--graph`` runs them as ROS processes), draws the equivalents of the
-paper's Figs. 4 and 5 with ``jem_plot``, and prints the results table in Markdown,
-with the times where det A changes sign (read from each bag's status).
+Runs every scenario of a folder (default params/scenarios, the default model;
+params/scenarios/estimate is the public estimate) with ``jem_sim run`` (offline by
+default, bitwise equal to the ROS graph; ``--graph`` runs them as ROS processes), draws
+the equivalents of the paper's Figs. 4 and 5 with ``jem_plot``, and prints the results
+table in Markdown, with the times where det A changes sign (read from each bag's status).
+With ``--label L`` the bags go to ``BAGS/L/SCENARIO`` and the figures are named
+``fig4_L_sim1_vs_sim2.png`` and so on.
 
 ``--params FILE`` runs the five scenarios on the model of a parameter file instead (the
 format ``jem_identify evaluate --params`` reads), with the laws in ``restricted_printed``:
 the same runs as ``jem_identify evaluate`` (its code: :func:`jem_bringup.identify.
-evaluate_many`, offline), each writing its bag to ``BAGS/LABEL/SCENARIO``; the figures are
-named ``fig4_LABEL_sim1_vs_sim2.png`` and so on, and the table is followed by the
-objective and which of the paper's five statements hold.
+evaluate_many`, offline), each writing its bag to ``BAGS/LABEL/SCENARIO`` (LABEL default:
+identified); the table is followed by the objective and which of the paper's five
+statements hold.
 
 ``--end-time`` cuts every run short (a smoke run: write the bags and figures elsewhere).
 """
@@ -64,12 +67,12 @@ def det_a_sign_changes(bag: Path) -> list[float]:
     return [round(float(t_arr[i + 1] - t_arr[0]), 3) for i in flips]
 
 
-def _shipped_runs(args: argparse.Namespace) -> list[Path] | None:
-    """The five scenarios with ``jem_sim run`` (the shipped model); their bag folders."""
+def _scenario_runs(args: argparse.Namespace) -> list[Path] | None:
+    """The five scenarios of ``--scenarios`` with ``jem_sim run``; their bag folders."""
     outs = []
     for name in SCENARIOS:
-        out = args.bags / name
-        cmd = [_bin("jem_sim"), "run", str(ROOT / "params" / "scenarios" / f"{name}.yaml")]
+        out = args.bags / (args.label or "") / name
+        cmd = [_bin("jem_sim"), "run", str(args.scenarios / f"{name}.yaml")]
         cmd += ["--out", str(out), "--quiet"] + ([] if args.graph else ["--offline"])
         if args.end_time is not None:
             cmd += ["--end-time", f"{args.end_time:g}"]
@@ -115,30 +118,42 @@ def main(argv: list[str] | None = None) -> int:
         help="JSON of model parameters (jem_identify's format): that model, restricted_printed",
     )
     parser.add_argument(
+        "--scenarios",
+        type=Path,
+        default=ROOT / "params" / "scenarios",
+        help="folder of sim1.yaml .. sim4_auto.yaml (default: params/scenarios)",
+    )
+    parser.add_argument(
         "--label",
-        default="identified",
-        help="with --params: names its bag folder and figures (default: identified)",
+        default=None,
+        help="names the bag folder and the figures (default: none; identified with --params)",
     )
     args = parser.parse_args(argv)
     if args.end_time is not None and not args.end_time > 0.0:
         print("reproduce: --end-time must be > 0", file=sys.stderr)
         return 2
+    if args.params is not None and args.label is None:
+        args.label = "identified"
+    if args.label is not None and (not args.label or not set(args.label) <= LABEL_CHARS):
+        print(
+            f"reproduce: --label {args.label!r}: use lower-case letters, digits, _ and -",
+            file=sys.stderr,
+        )
+        return 2
+    label = f"_{args.label}" if args.label else ""
     record = None
     if args.params is None:
-        bags = _shipped_runs(args)
-        label = ""
+        missing = [n for n in SCENARIOS if not (args.scenarios / f"{n}.yaml").is_file()]
+        if missing:
+            print(f"reproduce: --scenarios {args.scenarios}: no {missing[0]}.yaml", file=sys.stderr)
+            return 2
+        bags = _scenario_runs(args)
     else:
         from jem_bringup import identify
         from jem_msgs_py.cli_errors import UserError
 
         if args.graph:
             print("reproduce: --params runs offline only; drop --graph", file=sys.stderr)
-            return 2
-        if not args.label or not set(args.label) <= LABEL_CHARS:
-            print(
-                f"reproduce: --label {args.label!r}: use lower-case letters, digits, _ and -",
-                file=sys.stderr,
-            )
             return 2
         try:
             x = identify.read_params(args.params)
@@ -147,7 +162,6 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         runs = _model_runs(args, x)
         bags, record = (None, None) if runs is None else runs
-        label = f"_{args.label}"
     if bags is None:
         return 1
     rows = [

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Singularity study: the paper's Sims 1-4 with the shipped plant and controller, and the
+"""Singularity study: the paper's Sims 1-4 with the plant and controller on the public-estimate
+model (docs/model.md; ``--urdf`` for another, e.g. the default identified one), and the
 candidate singularity measures along each run (see docs/singularity-study.md).
 
 For each simulation the script runs ``FlexibleJointPlant`` + ``Controller`` in one process
@@ -19,7 +20,7 @@ The two extra diagnostics:
   H_M dd(q_M) + (D_M + H_Mm N_J H_Mm^+ G_M) d(q_M) + K_M (q_M - q_M0) = 0, N_J = U - J_m^+ J_m
   (eqs. (17), (22), (27)). Positive means vsc itself feeds the vibration at that state.
 
-Optional model variants (written to a temporary URDF, the shipped file is not touched):
+Optional model variants (written to a temporary URDF, the packaged file is not touched):
 ``--sfa-mount-deg PHI`` turns the SFA about the wrist-roll axis (origin rpy of j7), which
 is the same as starting j7 at PHI instead of the paper's 0 deg; ``--j7-xyz X Y Z`` moves z7
 relative to z6 (e.g. ``0.75 0.1 0``: the 0.1 m displacement out of the arm's plane instead of
@@ -49,7 +50,7 @@ import numpy as np
 from jem_controller.config import NULL_SPACES, ControllerConfig, Gains, PathSpec, SwitchingSpec
 from jem_controller.controller import Controller
 from jem_controller.quantities import Quantities
-from jem_description.model import Q0, ModelError, default_urdf_path, load_model
+from jem_description.model import Q0, ModelError, estimate_urdf_path, load_model
 from jem_dynamics_sim.dynamics import FlexibleJointPlant, PlantParams
 
 SAMPLE_TIMES = (0.0, 5.0, 8.0, 10.0, 12.0, 15.0)  # [s], the table's columns
@@ -257,7 +258,9 @@ def variant_urdf(
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--urdf", type=Path, default=None, help="model file (default: shipped URDF)")
+    p.add_argument(
+        "--urdf", type=Path, default=None, help="model file (default: the public estimate)"
+    )
     p.add_argument(
         "--sfa-mount-deg",
         type=float,
@@ -270,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs=3,
         default=None,
         metavar=("X", "Y", "Z"),
-        help="origin of j7 in the wrist-roll link [m] (shipped: 0.75 0 0.1)",
+        help="origin of j7 in the wrist-roll link [m] (public estimate: 0.75 0 0.1)",
     )
     p.add_argument("--sims", default="1,2,3,4", help="comma-separated subset of 1,2,3,4")
     p.add_argument("--end-time", type=float, default=40.0, help="simulated time [s]")
@@ -299,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (math.isfinite(a.end_time) and a.end_time > 0.0):
         print(f"singularity_study: --end-time must be > 0, got {a.end_time}", file=sys.stderr)
         return 2
-    urdf = a.urdf or default_urdf_path()
+    urdf = a.urdf or estimate_urdf_path()
     with tempfile.TemporaryDirectory() as tmp:
         try:
             if a.sfa_mount_deg is not None or a.j7_xyz is not None:
@@ -309,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"singularity_study: {exc}", file=sys.stderr)
             return 2
         runs = [run_sim(model, s, a.end_time, a.sample_every, a.vsc, not a.quiet) for s in sims]
-    variant = "shipped URDF" if a.urdf is None else a.urdf.name
+    variant = "public estimate" if a.urdf is None else a.urdf.name
     if a.sfa_mount_deg is not None:
         variant += f", SFA mount {a.sfa_mount_deg:g} deg"
     if a.j7_xyz is not None:

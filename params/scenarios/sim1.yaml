@@ -4,7 +4,9 @@
 # One params file for every node of the run (as ros2 launch passes it to each):
 #   jem_sim run params/scenarios/sim1.yaml --out bags/sim1
 # Path +z (inertial), fifth-order time scaling over 20 s, 40 s run, 1 ms; other
-# gains: the section 5.1 defaults of params/controller.yaml.
+# gains: the section 5.1 defaults of params/controller.yaml. Model: the default, the
+# identified geometry (docs/identification.md); params/scenarios/estimate/ holds the
+# same runs on the public estimate.
 jem_plant:
   ros__parameters:
     mode: lockstep                # deterministic: each state waits for its effort
@@ -19,7 +21,7 @@ jem_controller:
   ros__parameters:
     wait_for_subscribers: 1       # the recorder: it records from the first state on
     law: rmc
-    null_space: printed           # rmc (24) as printed: the restricted forms fail from t = 0 (docs/controller.md)
+    null_space: restricted_printed  # the restricted inverse, singular where det A = 0 (docs/controller.md)
     path:
       length_m: 1.0
 jem_recorder:

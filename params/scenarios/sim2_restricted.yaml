@@ -1,9 +1,11 @@
 # Sim 2 of the paper (section 5.1) with the constraint-exact vsc: the null-space term
 # N_J (H_Mm N_J)^+ (task priority), which meets the end-effector constraint and the
 # vibration-suppression constraint (22) exactly and is singular where det A = 0.
-# Expected with the shipped model: diverges within the first 0.1 s (H_Mm N_J has one
-# structurally tiny singular value, the j6/j7 counter-rotation; docs/controller.md).
-# Another form: null_space restricted_printed (the printed right-hand side of (27)).
+# Expected with the default model: diverges at 9.23 s, 20 ms after det A changes sign, as
+# Sim 1's rmc does: with the task-priority right-hand side, rmc and vsc are one law wherever
+# det A != 0 (docs/identification.md, section 2). Sim 2 itself runs restricted_printed (the
+# printed right-hand side of (27)) and completes. On the public estimate this form diverges
+# within 0.1 s (H_Mm N_J has one structurally tiny singular value; docs/controller.md).
 #
 #   jem_sim run params/scenarios/sim2_restricted.yaml --offline --out bags/sim2_restricted
 jem_plant:

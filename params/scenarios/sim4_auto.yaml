@@ -6,7 +6,9 @@
 # One params file for every node of the run (as ros2 launch passes it to each):
 #   jem_sim run params/scenarios/sim4_auto.yaml --out bags/sim4_auto
 # Path +z (inertial), fifth-order time scaling over 20 s, 40 s run, 1 ms; other
-# gains: the section 5.1 defaults of params/controller.yaml.
+# gains: the section 5.1 defaults of params/controller.yaml. Model: the default, the
+# identified geometry (docs/identification.md); params/scenarios/estimate/ holds the
+# same runs on the public estimate.
 jem_plant:
   ros__parameters:
     mode: lockstep                # deterministic: each state waits for its effort
@@ -21,8 +23,7 @@ jem_controller:
   ros__parameters:
     wait_for_subscribers: 1       # the recorder: it records from the first state on
     law: mcc
-    null_space: printed           # vsc (27) outside the mcc window, as printed: the restricted
-                                  # forms fail from t = 0 here (docs/controller.md)
+    null_space: restricted_printed  # the restricted inverse, singular where det A = 0 (docs/controller.md)
     path:
       length_m: 3.0
     gains:
@@ -31,11 +32,12 @@ jem_controller:
       mode: auto
       # Switch on det A, normalised: the conditioning of H_Mm N_J (sigma_min/sigma_max, rows
       # scaled), which is zero exactly where det [J_m; H_Mm] is and carries no units
-      # (docs/controller.md, docs/singularity-study.md). Thresholds from the study: the
-      # measure stays above 1e-4 on Sim 2 and dips below 3e-5 near 10.5 s and 15 s of Sim 3.
+      # (docs/controller.md, docs/singularity-study.md). Thresholds of the identification
+      # (docs/identification.md): Sim 3's vsc fails where the measure is below about 1e-3,
+      # so mcc is entered there and left above three times that.
       measure: vs_sigma_ratio
-      enter_below: 3.0e-5         # [-] enter mcc below
-      exit_above: 1.0e-4          # [-] leave mcc above
+      enter_below: 1.0e-3         # [-] enter mcc below
+      exit_above: 3.0e-3          # [-] leave mcc above
       min_dwell_s: 1.0            # [s] at least this long in each law
 jem_recorder:
   ros__parameters: {}

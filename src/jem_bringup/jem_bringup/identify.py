@@ -68,11 +68,13 @@ MEASURE_SINGULAR = 1e-3
 # lowest measure within T_TOL of the target above MEASURE_SINGULAR (capped at NO_CROSSING_S).
 # Without it, every model whose vsc completes Sim 3 scores alike, and CMA-ES has no slope.
 APPROACH_S_PER_DECADE = 5.0
-# sim4_auto's switching thresholds in the identification. The scenario's (3e-5 / 1e-4) come
-# from the shipped model's study; on a model where vsc fails at its singularity the run ends
+# sim4_auto's switching thresholds in the identification. The public estimate's (3e-5 /
+# 1e-4) come from its study; on a model where vsc fails at its singularity the run ends
 # where the measure is below MEASURE_SINGULAR, long before 3e-5, and sim4_auto would be
 # Sim 3. So the supervisor enters mcc where the objective places the singularity, and
-# leaves it above three times that (the scenario's hysteresis ratio, rounded).
+# leaves it above three times that (the estimate's hysteresis ratio, rounded). The default
+# scenarios carry the same values; they are set here too, so that a search does not depend
+# on the switching of the scenario files it is given.
 AUTO_SWITCHING = {
     "switching.enter_below": MEASURE_SINGULAR,
     "switching.exit_above": 3.0 * MEASURE_SINGULAR,

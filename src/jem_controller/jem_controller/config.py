@@ -146,8 +146,10 @@ class SwitchingSpec:
     # normalised det A of vibration suppression, zero exactly where det [J_m; H_Mm] is. vsc's
     # own blow-ups in this model are kinematic (jm_sigma_ratio), where mcc fails as well.
     measure: str = "vs_sigma_ratio"
-    enter_below: float = 3.0e-5
-    exit_above: float = 1.0e-4
+    # Where the restricted vsc fails on the default model (docs/identification.md): below
+    # about 1e-3. The public estimate's printed vsc was switched at 3e-5 / 1e-4.
+    enter_below: float = 1.0e-3
+    exit_above: float = 3.0e-3
     min_dwell_s: float = 1.0
 
     def __post_init__(self) -> None:
@@ -204,7 +206,7 @@ class ControllerConfig:
     switching: SwitchingSpec = field(default_factory=SwitchingSpec)
     divergence: DivergenceSpec = field(default_factory=DivergenceSpec)
     backend: str = "compiled"
-    null_space: str = "printed"
+    null_space: str = "restricted_printed"
 
     def __post_init__(self) -> None:
         _choice("law", self.law, LAWS)

@@ -223,7 +223,7 @@ SPECS: tuple[ParamSpec, ...] = (
         "urdf_path",
         "string",
         "",
-        "URDF of the arm; empty: the model installed with jem_description",
+        "URDF of the arm: a file or package://PACKAGE/PATH; empty: the default (identified) model",
     ),
     ParamSpec(
         "use_motor_states",

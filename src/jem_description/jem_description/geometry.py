@@ -34,11 +34,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from xml.etree import ElementTree
 
 import numpy as np
+
+from jem_description.files import estimate_urdf_path
 
 
 @dataclass(frozen=True)
@@ -150,13 +150,8 @@ def vector(values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
     return x
 
 
-def shipped_urdf_path() -> Path:
-    """The shipped URDF, the template every generated one starts from."""
-    return Path(str(resources.files("jem_description") / "urdf" / "jem_rms_sfa.urdf"))
-
-
 def _template() -> ElementTree.ElementTree:
-    return ElementTree.ElementTree(ElementTree.fromstring(shipped_urdf_path().read_text()))
+    return ElementTree.ElementTree(ElementTree.fromstring(estimate_urdf_path().read_text()))
 
 
 def _floats(text: str) -> list[float]:

@@ -6,8 +6,10 @@ Figures 2 and 3): JEM-RMS joints ``j1``..``j6`` carry the Small Fine Arm joints
 main arm) are the passive flexible "macro" joints; joints 4-12 form the
 nine-DOF actuated "mini" arm. The end effector is the frame ``tool``.
 
-Every number of the model lives in the URDF (``urdf/jem_rms_sfa.urdf``);
-``docs/model.md`` gives the basis of each. The code below hard-codes no link
+Every number of the model lives in the URDF: by default the identified geometry
+(``urdf/jem_rms_sfa_identified.urdf``), else the public estimate ``urdf/jem_rms_sfa.urdf``
+or any file a ``urdf_path`` names (:mod:`.files`); ``docs/model.md`` gives the basis of
+each number. The code below hard-codes no link
 data, so a change of the joint-axis assignment or of the link split is a URDF
 edit only.
 """
@@ -16,11 +18,27 @@ from __future__ import annotations
 
 import os
 import pathlib
-from importlib import resources
 from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
+
+from jem_description.files import default_urdf_path, estimate_urdf_path, resolve_urdf_path
+
+__all__ = [
+    "ACTIVE",
+    "JOINT_NAMES",
+    "N_JOINTS",
+    "N_PASSIVE",
+    "PASSIVE",
+    "Q0",
+    "Q0_DEG",
+    "TOOL_FRAME",
+    "ModelError",
+    "default_urdf_path",
+    "estimate_urdf_path",
+    "load_model",
+]
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"j{i}" for i in range(1, 13))
 PASSIVE = slice(0, 3)  # joints 1-3: macro arm, passive, flexible
@@ -46,11 +64,6 @@ class ModelError(ValueError):
     """The model file is unusable; the message (one line) names the problem."""
 
 
-def default_urdf_path() -> pathlib.Path:
-    """Path of the URDF shipped with the package."""
-    return pathlib.Path(str(resources.files("jem_description") / "urdf" / "jem_rms_sfa.urdf"))
-
-
 def _one_line(text: str) -> str:
     """First meaningful line of a (possibly multi-line) parser message."""
     lines = [s.strip() for s in str(text).splitlines() if s.strip()]
@@ -63,12 +76,17 @@ def load_model(urdf_path: str | os.PathLike | None = None) -> pin.Model:
     Checks: the file exists and parses; the model has exactly the 12 revolute
     joints ``j1``..``j12``, in chain order (each joint's parent is the previous
     one, ``j1`` on the base); it has a frame ``tool`` attached after ``j12``;
-    every link carrying a joint has positive mass.
+    every link carrying a joint has positive mass. ``urdf_path``: a file, a
+    ``package://PACKAGE/RELATIVE`` URI, or None or empty for the default model
+    (:func:`default_urdf_path`, the identified geometry).
 
     Raises:
         ModelError: with a one-line message naming the file and the problem.
     """
-    path = pathlib.Path(urdf_path) if urdf_path is not None else default_urdf_path()
+    try:
+        path = resolve_urdf_path(urdf_path)
+    except ValueError as exc:
+        raise ModelError(str(exc)) from None
     if not path.is_file():
         raise ModelError(f"model file {path}: no such file")
     try:

@@ -88,7 +88,7 @@ PLANT_SPECS: tuple[ParamSpec, ...] = (
         "urdf_path",
         "string",
         "",
-        "model file (URDF); empty = the one shipped with jem_description",
+        "model file (URDF) or package://PACKAGE/PATH; empty = the default (identified) model",
     ),
     ParamSpec(
         "torque_limit",
@@ -200,7 +200,7 @@ class PlantConfig:
     plant: PlantParams
     sensors: SensorParams
     q0: np.ndarray  # [rad] (12,)
-    urdf_path: str | None  # None = packaged model
+    urdf_path: str | None  # None = the default (identified) model
     end_time: float  # [s], 0 = forever
     end_step: int  # last step index published (0 = forever)
     dt_ns: int  # [ns] integer step, stamps t_k = k * dt_ns

@@ -700,7 +700,8 @@ def _teardown(rclpy: Any) -> None:
 
 
 def load_model_parameter(urdf_path: str, node: str | None = None) -> Any:
-    """The model a node's ``urdf_path`` parameter names (empty: the packaged URDF).
+    """The model a node's ``urdf_path`` parameter names: a file or a ``package://`` URI
+    (empty: the default model).
 
     Raises:
         ParamError: the file is unusable; a bad model is bad configuration (exit 2,

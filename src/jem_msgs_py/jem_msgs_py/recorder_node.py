@@ -160,7 +160,10 @@ SPECS: tuple[ParamSpec, ...] = (
         range=(0.0, 10000.0),
     ),
     ParamSpec(
-        "urdf_path", "string", "", "URDF of the arm for the transforms (empty: the shipped one)"
+        "urdf_path",
+        "string",
+        "",
+        "URDF of the arm for the transforms: file or package:// URI (empty: the default model)",
     ),
 )
 

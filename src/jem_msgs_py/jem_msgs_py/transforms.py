@@ -27,10 +27,11 @@ import struct
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
+from jem_description.files import default_urdf_path, resolve_urdf_path
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 NS_PER_S = 1_000_000_000
@@ -54,17 +55,17 @@ class UrdfJoint:
 
 
 def default_urdf_text() -> str:
-    """The URDF of the arm as jem_description ships it (``jem_description/urdf``)."""
-    path = resources.files("jem_description") / "urdf" / "jem_rms_sfa.urdf"
-    return path.read_text(encoding="utf-8")
+    """The URDF of the arm's default model as jem_description ships it."""
+    return default_urdf_path().read_text(encoding="utf-8")
 
 
 def urdf_text(path: str | Path | None) -> str:
-    """The text of the URDF at ``path`` (empty or None: the shipped model)."""
-    if not path:
-        return default_urdf_text()
+    """The text of the URDF a ``urdf_path`` names: a file, a ``package://`` URI, or empty
+    or None for the default model (:func:`jem_description.files.resolve_urdf_path`)."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        return resolve_urdf_path(path).read_text(encoding="utf-8")
+    except ValueError as exc:
+        raise UrdfError(str(exc)) from None
     except OSError as exc:
         raise UrdfError(f"model file {path}: {exc.strerror}") from None
 

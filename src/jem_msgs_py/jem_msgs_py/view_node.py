@@ -72,7 +72,12 @@ SPECS: tuple[ParamSpec, ...] = (
         "states, status) [Hz]",
         range=(1.0, 1000.0),
     ),
-    ParamSpec("urdf_path", "string", "", "URDF of the arm (empty: the shipped one)"),
+    ParamSpec(
+        "urdf_path",
+        "string",
+        "",
+        "URDF of the arm: file or package:// URI (empty: the default model)",
+    ),
 )
 
 DESCRIPTION = (
