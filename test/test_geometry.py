@@ -1,4 +1,4 @@
-"""The parametrised model (jem_description.geometry): the shipped model at the nominal
+"""The parametrised model (jem_description.geometry): the public estimate at the nominal
 vector, and the public facts of docs/model.md anywhere in the parameter box."""
 
 from __future__ import annotations

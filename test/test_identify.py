@@ -233,7 +233,7 @@ def test_search_starts_from_x0_with_the_torque_limit(tmp_path):
     assert settings["x0"] == pytest.approx(list(x0)) and settings["tau_limit"] == 5000.0
     (rec,) = identify.read_log(out / identify.EVALUATIONS_FILE)
     assert np.allclose(geometry.to_unit(rec["x"]), geometry.to_unit(x0), rtol=0, atol=1e-6)
-    # The same folder with the shipped model's start is another search: refused.
+    # The same folder with the public estimate's start is another search: refused.
     other = _cli(
         "search", "--budget", "1", "--popsize", "2", "--sigma0", "1e-9", "--tau-limit", "5000",
         "--out", str(out), "--end-time", "0.05", "--scenarios", str(SCENARIOS),
@@ -265,6 +265,10 @@ def test_urdf_of_a_parameter_file_loads(tmp_path):
         (["evaluate", "--out", "X", "--set", "gains.G_M=[1,2"], ["--set", "YAML"]),
         (["evaluate", "--out", "X", "--set", "gains.GM=[1,1,1]"], ["--set", "gains.GM"]),
         (["evaluate", "--out", "X", "--set", "gains.G_M=[1,1]"], ["--set", "gains.G_M", "3"]),
+        (["search", "--out", "X", "--budget", "2", "--sigma0", "2"], ["--sigma0"]),
+        (["search", "--out", "X", "--budget", "2", "--popsize", "1"], ["--popsize"]),
+        (["sensitivity", "--out", "X", "--steps", "0"], ["--steps"]),
+        (["sensitivity", "--out", "X", "--params", "BAD"], ["--params", "boom_split"]),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
@@ -276,8 +280,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and all(w in lines[0] for w in words), res.stderr
-    if "--set" in args:
-        assert not (tmp_path / "X").exists()  # refused before anything is written
+    assert not (tmp_path / "X").exists()  # refused before anything is written
 
 
 def test_evaluate_writes_its_record_and_a_bag_per_scenario(tmp_path):
@@ -288,8 +291,8 @@ def test_evaluate_writes_its_record_and_a_bag_per_scenario(tmp_path):
     assert set(rec["rows"]) == set(identify.SCENARIOS) and "f =" in res.stdout
     for name in identify.SCENARIOS:
         summary = json.loads((out / name / "summary.json").read_text())
-        # The bag's summary is the run the record scored (the shipped model in
-        # restricted_printed: Sim 1 diverges at 0.024 s, the others run the 0.05 s).
+        # The bag's summary is the run the record scored (the public estimate's parameters
+        # in restricted_printed: Sim 1 diverges at 0.024 s, the others run the 0.05 s).
         assert summary["scenario"] == name and 0.0 < summary["sim_time_s"] <= 0.05
         assert summary["sim_time_s"] == rec["rows"][name]["sim_time_s"]
         assert (out / name / "metadata.yaml").is_file()

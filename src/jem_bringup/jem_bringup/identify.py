@@ -424,7 +424,7 @@ def search(
     x0: Sequence[float] | None = None,
     tau_limit: float | None = None,
 ) -> dict[str, Any] | None:
-    """CMA-ES over the normalised parameter box from ``x0`` (default: the shipped model),
+    """CMA-ES over the normalised parameter box from ``x0`` (default: the public estimate),
     ``budget`` evaluations in all (those in the log count); the best record, or None.
     ``tau_limit`` replaces the scenarios' divergence check torque limit [N m].
 
@@ -460,7 +460,7 @@ def search(
             raise UserError(f"--out {out}: holds a search with other settings; choose a new --out")
     else:
         settings_path.write_text(json.dumps(settings, indent=1) + "\n")
-    # Flat generations (every candidate failing alike, as near the shipped model; failure
+    # Flat generations (every candidate failing alike, as near the public estimate; failure
     # times are steps of 1 ms) must not end the search: cma widens its step itself, and
     # the budget ends the search.
     opts: dict[str, Any] = {
@@ -615,7 +615,7 @@ def sensitivity(
 
 def read_params(path: str | os.PathLike[str] | None, option: str = "--params") -> np.ndarray:
     """The parameter vector of a JSON file (``{"params": {...}}`` or ``{name: value}``; the
-    shipped model for None), as ``jem_identify evaluate --params`` reads it.
+    public estimate for None), as ``jem_identify evaluate --params`` reads it.
 
     Raises:
         UserError: the file is missing, not JSON, or a value is unknown or out of its bounds.
@@ -652,9 +652,13 @@ def _parser() -> ArgumentParser:
     s.add_argument("--popsize", type=int, default=None, help="CMA-ES population (default: cma's)")
     s.add_argument("--seed", type=int, default=12)
     s.add_argument("--sigma0", type=float, default=0.25, help="initial step, normalised box")
-    s.add_argument("--x0", default=None, help="JSON of parameters to start from (default: shipped)")
+    s.add_argument(
+        "--x0", default=None, help="JSON of parameters to start from (default: the public estimate)"
+    )
     e = sub.add_parser("evaluate", help="run the five scenarios of one parameter vector")
-    e.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
+    e.add_argument(
+        "--params", default=None, help="JSON of parameters (default: the public estimate's)"
+    )
     e.add_argument(
         "--out",
         required=True,
@@ -666,7 +670,9 @@ def _parser() -> ArgumentParser:
         " (VALUE in YAML; repeatable)",
     )  # fmt: skip
     n = sub.add_parser("sensitivity", help="one-at-a-time scan around a parameter vector")
-    n.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
+    n.add_argument(
+        "--params", default=None, help="JSON of parameters (default: the public estimate's)"
+    )
     n.add_argument("--out", required=True, help="folder: sensitivity.json")
     n.add_argument(
         "--steps", type=float, nargs="+", default=[0.1, 0.3],
@@ -682,7 +688,9 @@ def _parser() -> ArgumentParser:
         )  # fmt: skip
         sp.add_argument("--quiet", action="store_true")
     u = sub.add_parser("urdf", help="write the URDF of a parameter vector")
-    u.add_argument("--params", default=None, help="JSON of parameters (default: the shipped)")
+    u.add_argument(
+        "--params", default=None, help="JSON of parameters (default: the public estimate's)"
+    )
     u.add_argument("--out", required=True, help="URDF file to write")
     return p
 
@@ -757,8 +765,8 @@ def _run(argv: Sequence[str] | None) -> int:
         return 0
     _check_common(args)
     overrides = controller_overrides(getattr(args, "overrides", []), args.scenarios)
-    folder = check_output_dir(args.out, "--out")
-    folder.mkdir(parents=True, exist_ok=True)
+    # Every argument is checked before the folder is made: bad input leaves nothing behind.
+    x0 = x = None
     if args.command == "search":
         if args.budget < 1:
             raise UserError(f"--budget: must be at least 1, got {args.budget}")
@@ -766,6 +774,16 @@ def _run(argv: Sequence[str] | None) -> int:
             raise UserError(f"--popsize: must be at least 2, got {args.popsize}")
         if not (math.isfinite(args.sigma0) and 0 < args.sigma0 <= 1):
             raise UserError(f"--sigma0: must be in (0, 1], got {args.sigma0}")
+        x0 = None if args.x0 is None else read_params(args.x0, "--x0")
+    else:
+        x = read_params(args.params)
+    if args.command == "sensitivity" and not all(
+        math.isfinite(v) and 0 < v <= 1 for v in args.steps
+    ):
+        raise UserError(f"--steps: each must be in (0, 1], got {args.steps}")
+    folder = check_output_dir(args.out, "--out")
+    folder.mkdir(parents=True, exist_ok=True)
+    if args.command == "search":
         best = search(
             folder,
             budget=args.budget,
@@ -776,16 +794,13 @@ def _run(argv: Sequence[str] | None) -> int:
             popsize=args.popsize,
             workers=args.workers,
             progress=not args.quiet,
-            x0=None if args.x0 is None else read_params(args.x0, "--x0"),
+            x0=x0,
             tau_limit=args.tau_limit,
         )
         if best is not None:
             out(f"{PROG}: best f = {best['f']:.4f} ({best['id']}) -> {folder / BEST_FILE}")
         return 0
-    x = read_params(args.params)
     if args.command == "sensitivity":
-        if not all(math.isfinite(v) and 0 < v <= 1 for v in args.steps):
-            raise UserError(f"--steps: each must be in (0, 1], got {args.steps}")
         res = sensitivity(
             x, folder, steps=args.steps, scenario_dir=args.scenarios,
             end_time=args.end_time, workers=args.workers, tau_limit=args.tau_limit,

@@ -1,6 +1,6 @@
 """The arm model with its unknown numbers as parameters: a URDF from a parameter vector.
 
-The shipped URDF (``urdf/jem_rms_sfa.urdf``) fixes one estimate of every per-link number
+The public-estimate URDF (``urdf/jem_rms_sfa.urdf``) fixes one estimate of every per-link number
 (``docs/model.md``). What is public about the arm is a handful of facts: the total main-arm
 length (the x offsets from the shoulder-yaw axis to the SFA shoulder sum to 9.85 m), the
 SFA length (1.74 m from j7 to the tool point, inside the public 1.5-2.2 m), the masses
@@ -16,15 +16,15 @@ each with bounds that keep all of those facts true anywhere in the box:
 - CoM offsets of link 6 (the end-effector hardware).
 
 Inertias stay the solid cylinders of ``docs/model.md``: a link's inertia about its CoM is
-the shipped value scaled, per axis, by the ratio of the cylinder inertia with the new mass
-and length to the one with the shipped mass and length (same radius), so the nominal vector
-reproduces the shipped numbers exactly. CoMs on the link axis move with the link length.
+the estimate's value scaled, per axis, by the ratio of the cylinder inertia with the new mass
+and length to the one with the estimate's mass and length (same radius), so the nominal vector
+reproduces the estimate's numbers exactly. CoMs on the link axis move with the link length.
 
 Pure Python and numpy (the URDF is generated as text; loading it is
 :func:`jem_description.model.load_model`'s job)::
 
     from jem_description import geometry
-    x = geometry.nominal()                       # the shipped model
+    x = geometry.nominal()                       # the public estimate
     text = geometry.urdf_text(x)                 # the URDF of a parameter vector
     u = geometry.to_unit(x)                      # the normalised box [0, 1]^n
 """
@@ -43,7 +43,7 @@ from jem_description.files import estimate_urdf_path
 
 @dataclass(frozen=True)
 class Param:
-    """One free number of the model: name, shipped value, bounds, unit and meaning."""
+    """One free number of the model: name, the estimate's value, bounds, unit and meaning."""
 
     name: str
     nominal: float
@@ -101,7 +101,7 @@ _AXIAL = {1: 2}  # link 1 is the vertical shoulder housing (z); the others lie a
 
 
 def nominal() -> np.ndarray:
-    """The parameter vector of the shipped URDF."""
+    """The parameter vector of the public-estimate URDF."""
     return np.array([p.nominal for p in PARAMETERS])
 
 
@@ -130,7 +130,7 @@ def as_dict(x: Sequence[float]) -> dict[str, float]:
 
 
 def vector(values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
-    """A parameter vector from a dict (missing names take the shipped value) or a sequence.
+    """A parameter vector from a dict (missing names take the estimate's value) or a sequence.
 
     Raises:
         ValueError: an unknown name, a wrong length, a value out of its bounds.
@@ -171,7 +171,7 @@ def _cylinder(m: float, length: float, r: float, axial: int) -> np.ndarray:
 
 
 def urdf_text(x: Sequence[float] | Mapping[str, float]) -> str:
-    """The URDF of parameter vector ``x`` (shipped URDF with its free numbers replaced).
+    """The URDF of parameter vector ``x`` (the estimate's URDF with its free numbers replaced).
 
     Raises:
         ValueError: as :func:`vector`.

@@ -60,7 +60,7 @@ ABA_CONVENTION = pin.Convention.WORLD
 
 @lru_cache(maxsize=1)
 def _default_torque_limit() -> tuple[float, ...]:
-    """Effort limits of j4..j12 in the shipped URDF [N m]."""
+    """Effort limits of j4..j12 in the default URDF [N m] (the same in both shipped models)."""
     return tuple(float(x) for x in load_model(default_urdf_path()).effortLimit[N_PASSIVE:])
 
 
