@@ -15,9 +15,11 @@ import pytest
 from jem_bringup import identify
 from jem_description import geometry
 from jem_description.model import load_model
+from jem_msgs_py.cli_errors import UserError
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "params" / "scenarios"
+ESTIMATE_SCENARIOS = SCENARIOS / "estimate"  # sim4_auto at 3e-5 / 1e-4 in the file
 
 
 def _row(completed: bool, t_fail: float | None, defl_deg: float, crossings=(), end=40.0):
@@ -149,6 +151,31 @@ def test_controller_overrides_are_set_last_in_every_sample():
         if s["id"] == "e/sim4_auto":
             assert s["controller"]["switching.enter_below"] == 1e-3
     assert identify.controller_overrides([], SCENARIOS) == {}
+
+
+def test_a_set_null_space_wins_over_the_identifications():
+    sample = identify.with_model({"controller": {"null_space": "printed"}}, "m.urdf")
+    assert sample["controller"] == {"null_space": "printed", "urdf_path": "m.urdf"}
+    plain = identify.with_model({}, "m.urdf")
+    assert plain["controller"]["null_space"] == identify.NULL_SPACE
+
+
+def test_a_set_is_checked_with_the_identifications_own_parameters(tmp_path):
+    """Scenarios that switch at 1e-5 / 2e-5 accept exit_above 5e-4 in their files, but
+    sim4_auto runs with AUTO_SWITCHING's enter_below 1e-3: no hysteresis there, so the
+    --set is a usage error, not five error rows."""
+    import yaml
+
+    for name in identify.SCENARIOS:
+        doc = yaml.safe_load((ESTIMATE_SCENARIOS / f"{name}.yaml").read_text())
+        switching = {"enter_below": 1e-5, "exit_above": 2e-5}
+        doc["jem_controller"]["ros__parameters"]["switching"] = {
+            **doc["jem_controller"]["ros__parameters"].get("switching", {}),
+            **switching,
+        }
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(UserError, match=r"sim4_auto.*hysteresis"):
+        identify.controller_overrides(["switching.exit_above=5e-4"], tmp_path)
 
 
 def test_evaluate_runs_with_a_controller_override(tmp_path):

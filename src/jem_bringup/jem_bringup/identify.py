@@ -148,11 +148,9 @@ def with_model(
     in ``null_space``."""
     sample = dict(sample)
     sample["plant"] = {**(sample.get("plant") or {}), "urdf_path": str(urdf)}
-    sample["controller"] = {
-        **(sample.get("controller") or {}),
-        "urdf_path": str(urdf),
-        "null_space": null_space,
-    }
+    # The sample's own controller parameters (--set) win over the identification's law.
+    sample["controller"] = {"null_space": null_space, **(sample.get("controller") or {})}
+    sample["controller"]["urdf_path"] = str(urdf)
     return sample
 
 
@@ -200,14 +198,23 @@ def samples_of(
         }
         if bag_dir is not None:
             sample["bag"] = str(Path(bag_dir) / name)
-        overrides: dict[str, Any] = dict(AUTO_SWITCHING) if name == "sim4_auto" else {}
-        if tau_limit is not None:
-            overrides["divergence.tau_limit"] = float(tau_limit)
-        overrides.update(controller or {})
+        overrides = _controller_section(name, tau_limit, controller)
         if overrides:
             sample["controller"] = overrides
         samples.append(sample)
     return samples
+
+
+def _controller_section(
+    name: str, tau_limit: float | None, controller: Mapping[str, Any] | None
+) -> dict[str, Any]:
+    """The controller parameters the identification sets in scenario ``name``: sim4_auto's
+    :data:`AUTO_SWITCHING`, ``tau_limit``, then ``controller`` (which wins)."""
+    overrides: dict[str, Any] = dict(AUTO_SWITCHING) if name == "sim4_auto" else {}
+    if tau_limit is not None:
+        overrides["divergence.tau_limit"] = float(tau_limit)
+    overrides.update(controller or {})
+    return overrides
 
 
 # -- the objective ---------------------------------------------------------------------------
@@ -731,7 +738,9 @@ def controller_overrides(items: Sequence[str], scenario_dir: str | os.PathLike[s
         except yaml.YAMLError as exc:
             raise UserError(f"--set {item!r}: VALUE is not YAML ({type(exc).__name__})") from None
     for name in SCENARIOS if overrides else ():
-        sample = {"scenario": str(Path(scenario_dir) / f"{name}.yaml"), "controller": overrides}
+        # Checked as the runs will see it: with the identification's own parameters.
+        section = {"null_space": NULL_SPACE, **_controller_section(name, None, overrides)}
+        sample = {"scenario": str(Path(scenario_dir) / f"{name}.yaml"), "controller": section}
         try:
             build_config(resolve_values(sample_scenario(sample).controller))
         except (ParamError, ValueError, TypeError) as exc:
