@@ -118,7 +118,9 @@ def _child(tmp_path: Path, code: str) -> ManagedProcess:
 )
 def test_stop_escalates_sigint_sigterm_sigkill(tmp_path: Path, ignored: str, expected: int) -> None:
     proc = _child(tmp_path, _IGNORE.format(sigs=ignored))
-    assert proc.stop((0.5, 0.5)) == expected
+    # 2 s per stage: a loaded machine took more than 0.5 s to unwind a Python child on
+    # SIGINT, and the test saw the next signal's exit code instead.
+    assert proc.stop((2.0, 2.0)) == expected
 
 
 def test_stop_leaves_no_grandchild(tmp_path: Path) -> None:
