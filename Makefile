@@ -12,7 +12,7 @@ CORE := src/jem_core
 CORE_SRC := $(CORE)/CMakeLists.txt $(CORE)/pyproject.toml $(wildcard $(CORE)/src/*.cpp $(CORE)/src/*.hpp)
 PYTEST_ARGS ?=
 
-.PHONY: install run test lint format bench results lock clean soak robustness sweep-demo identify
+.PHONY: install run test lint format bench results lock clean soak robustness robustness-estimate sweep-demo identify
 
 install: $(STAMP)
 
@@ -58,12 +58,18 @@ results: install
 	$(BIN)/python docs/scripts/reproduce.py --scenarios params/scenarios/estimate --label estimate
 
 # The robustness study of docs/robustness.md: vsc, mcc and sim4_auto, 200 runs of 40 s each
-# under controller-model errors (params/sweeps/robust_*.yaml; about 10-30 min on 2 cores).
-# Resumable: an interrupted run continues where it stopped. Then its figures and tables.
+# under controller-model errors (params/sweeps/robust_*.yaml; about 15-30 min on 2 cores), on
+# the default model; robustness-estimate: the same on the public estimate
+# (params/sweeps/estimate/). Resumable: an interrupted run continues where it stopped. Then
+# its figures and tables.
 ROBUST := vsc mcc mcc_auto
 robustness: install
 	for s in $(ROBUST); do $(BIN)/jem_sweep run params/sweeps/robust_$$s.yaml --out bags/robustness/$$s || exit 1; done
-	$(BIN)/jem_sweep report $(foreach s,$(ROBUST),bags/robustness/$(s)) --out docs/figures/robustness --title "Robustness to controller-model errors"
+	$(BIN)/jem_sweep report $(foreach s,$(ROBUST),bags/robustness/$(s)) --out docs/figures/robustness --title "Robustness to controller-model errors, default model"
+
+robustness-estimate: install
+	for s in $(ROBUST); do $(BIN)/jem_sweep run params/sweeps/estimate/robust_$$s.yaml --out bags/robustness_estimate/$$s || exit 1; done
+	$(BIN)/jem_sweep report $(foreach s,$(ROBUST),bags/robustness_estimate/$(s)) --out docs/figures/robustness_estimate --title "Robustness to controller-model errors"
 
 # The identification of docs/identification.md, its second search (section 6): CMA-ES over
 # the model's free parameters from each committed start (params/models), 5 scenario runs per

@@ -317,3 +317,29 @@ def test_an_unreachable_address_is_one_line_and_exit_1(
     assert sweep_main(args) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "cannot reach the scheduler at tcp://127.0.0.1:9" in err, err
+
+
+SWEEPS = REPO_ROOT / "params" / "sweeps"
+
+
+@pytest.mark.parametrize(
+    "name", sorted(p.relative_to(SWEEPS).as_posix() for p in SWEEPS.rglob("*.yaml"))
+)
+def test_every_committed_sweep_spec_expands(name: str) -> None:
+    """Each spec of params/sweeps names an existing scenario and its samples pass the nodes'
+    checks (expand runs them), so `make robustness` and `make sweep-demo` cannot break
+    unseen."""
+    spec = load_spec(SWEEPS / name)
+    assert spec.scenario.is_file(), spec.scenario
+    samples = expand(spec)
+    assert len(samples) >= spec.samples
+
+
+@pytest.mark.parametrize("law", ["vsc", "mcc", "mcc_auto"])
+def test_the_estimate_robustness_study_draws_the_same_errors(law: str) -> None:
+    """The robustness study on the default model and on the public estimate compare the
+    same 200 error samples: the same seed and axes, only the scenario differs."""
+    default = expand(load_spec(SWEEPS / f"robust_{law}.yaml"))
+    estimate = expand(load_spec(SWEEPS / "estimate" / f"robust_{law}.yaml"))
+    assert [s["values"] for s in default] == [s["values"] for s in estimate]
+    assert "estimate" in estimate[0]["scenario"] and "estimate" not in default[0]["scenario"]

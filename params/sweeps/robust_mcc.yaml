@@ -1,5 +1,6 @@
 # Robustness study (docs/robustness.md): mcc with the manual windows of Sim 4 (t_in 8 s, t_out 15 s), 3.0 m,
-# under controller-model errors, on the public estimate (params/scenarios/estimate).
+# under controller-model errors, on the default model (params/sweeps/estimate/: the same
+# on the public estimate).
 # Each sample draws one size per error, uniform over the range, and gives every link
 # (joint) an independent random sign:
 #   controller_model.mass, .inertia: the controller's own link masses and inertias (about
@@ -8,7 +9,7 @@
 #     not model K_M (docs/controller.md), so this is an error of the model they assume.
 #   jem_sweep run params/sweeps/robust_mcc.yaml --out bags/robustness/mcc
 name: robust_mcc
-scenario: ../scenarios/estimate/sim4.yaml
+scenario: ../scenarios/sim4.yaml
 seed: 1302
 samples: 200
 vary:

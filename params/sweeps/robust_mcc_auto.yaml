@@ -1,5 +1,6 @@
 # Robustness study (docs/robustness.md): mcc switched on det A (sim4_auto), 3.0 m,
-# under controller-model errors, on the public estimate (params/scenarios/estimate).
+# under controller-model errors, on the default model (params/sweeps/estimate/: the same
+# on the public estimate).
 # Each sample draws one size per error, uniform over the range, and gives every link
 # (joint) an independent random sign:
 #   controller_model.mass, .inertia: the controller's own link masses and inertias (about
@@ -8,7 +9,7 @@
 #     not model K_M (docs/controller.md), so this is an error of the model they assume.
 #   jem_sweep run params/sweeps/robust_mcc_auto.yaml --out bags/robustness/mcc_auto
 name: robust_mcc_auto
-scenario: ../scenarios/estimate/sim4_auto.yaml
+scenario: ../scenarios/sim4_auto.yaml
 seed: 1303
 samples: 200
 vary:

@@ -1,5 +1,6 @@
 # Robustness study (docs/robustness.md): vsc (28), Sim 2: 1.0 m along +z,
-# under controller-model errors, on the public estimate (params/scenarios/estimate).
+# under controller-model errors, on the default model (params/sweeps/estimate/: the same
+# on the public estimate).
 # Each sample draws one size per error, uniform over the range, and gives every link
 # (joint) an independent random sign:
 #   controller_model.mass, .inertia: the controller's own link masses and inertias (about
@@ -8,7 +9,7 @@
 #     not model K_M (docs/controller.md), so this is an error of the model they assume.
 #   jem_sweep run params/sweeps/robust_vsc.yaml --out bags/robustness/vsc
 name: robust_vsc
-scenario: ../scenarios/estimate/sim2.yaml
+scenario: ../scenarios/sim2.yaml
 seed: 1301
 samples: 200
 vary:
