@@ -246,18 +246,6 @@ def test_reproduce_on_the_estimate_folder_smoke(tmp_path: Path) -> None:
         assert re.search(rf"^\| {name} \| \w+ \| completes \|", out, re.M), out
 
 
-def test_reproduce_refuses_a_folder_without_the_scenarios(tmp_path: Path) -> None:
-    (tmp_path / "sim1.yaml").write_text("jem_plant:\n  ros__parameters: {}\n")
-    res = subprocess.run(
-        [sys.executable, str(STUDY / "reproduce.py"), "--scenarios", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert res.returncode == 2 and "no sim2.yaml" in res.stderr, res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
-
-
 def test_reproduce_on_a_parameter_file_smoke(tmp_path: Path) -> None:
     """--params: the identified model's five runs, bags and figures under the label."""
     figures, bags = tmp_path / "figures", tmp_path / "bags"
@@ -280,16 +268,23 @@ def test_reproduce_on_a_parameter_file_smoke(tmp_path: Path) -> None:
     assert "- sim1 fails near 10 s at a det A crossing: does not hold" in out, out
 
 
-def test_reproduce_refuses_a_bad_parameter_file(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("option", "words"),
+    [("--params", "boom_split"), ("--scenarios", "no sim2.yaml")],
+)
+def test_reproduce_refuses_bad_input_in_one_line(tmp_path: Path, option: str, words: str) -> None:
+    """A parameter file out of bounds; a scenario folder without the five files."""
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"params": {"boom_split": 9.0}}))
+    (tmp_path / "sim1.yaml").write_text("jem_plant:\n  ros__parameters: {}\n")
+    value = bad if option == "--params" else tmp_path
     res = subprocess.run(
-        [sys.executable, str(STUDY / "reproduce.py"), "--params", str(bad)],
+        [sys.executable, str(STUDY / "reproduce.py"), option, str(value)],
         capture_output=True,
         text=True,
         check=False,
     )
-    assert res.returncode == 2 and "boom_split" in res.stderr, res.stderr
+    assert res.returncode == 2 and words in res.stderr, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
