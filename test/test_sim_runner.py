@@ -118,9 +118,18 @@ def _child(tmp_path: Path, code: str) -> ManagedProcess:
 )
 def test_stop_escalates_sigint_sigterm_sigkill(tmp_path: Path, ignored: str, expected: int) -> None:
     proc = _child(tmp_path, _IGNORE.format(sigs=ignored))
-    # 2 s per stage: a loaded machine took more than 0.5 s to unwind a Python child on
-    # SIGINT, and the test saw the next signal's exit code instead.
-    assert proc.stop((2.0, 2.0)) == expected
+    assert proc.stop((0.5, 0.5)) == expected
+
+
+def test_a_node_gets_sigint_even_if_the_runner_ignores_it(tmp_path: Path) -> None:
+    """A runner started with SIGINT ignored (``nohup jem_sim ... &`` from a script) must
+    not pass that on: the node still stops on the first, polite signal."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        proc = _child(tmp_path, _IGNORE.format(sigs=""))
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert proc.stop((0.5, 0.5)) == -signal.SIGINT
 
 
 def test_stop_leaves_no_grandchild(tmp_path: Path) -> None:

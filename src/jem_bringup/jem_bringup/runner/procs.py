@@ -42,8 +42,15 @@ def console_command(script: str, module: str) -> list[str]:
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the runner dies (Linux; a no-op elsewhere)."""
+def _child_setup() -> None:
+    """In the child, before exec: SIGINT back to its default, and SIGTERM when the runner
+    dies (Linux; a no-op elsewhere).
+
+    A runner started in the background by a shell without job control (``nohup jem_sim
+    ... &`` in a script) inherits SIGINT ignored, and so would every node: a Python node
+    then never sees the polite first signal of :meth:`ManagedProcess.stop`.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
@@ -76,7 +83,7 @@ class ManagedProcess:
             stdout=self._stdout,
             stderr=self._stderr,
             start_new_session=True,  # own session and group: no terminal SIGINT, killable as one
-            preexec_fn=_die_with_parent,
+            preexec_fn=_child_setup,
         )
 
     @property
