@@ -23,22 +23,9 @@ from xml.etree import ElementTree
 import numpy as np
 import pinocchio as pin
 
-from jem_description.files import default_urdf_path, estimate_urdf_path, resolve_urdf_path
-
-__all__ = [
-    "ACTIVE",
-    "JOINT_NAMES",
-    "N_JOINTS",
-    "N_PASSIVE",
-    "PASSIVE",
-    "Q0",
-    "Q0_DEG",
-    "TOOL_FRAME",
-    "ModelError",
-    "default_urdf_path",
-    "estimate_urdf_path",
-    "load_model",
-]
+from jem_description.files import default_urdf_path as default_urdf_path  # re-exported
+from jem_description.files import estimate_urdf_path as estimate_urdf_path  # re-exported
+from jem_description.files import resolve_urdf_path
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"j{i}" for i in range(1, 13))
 PASSIVE = slice(0, 3)  # joints 1-3: macro arm, passive, flexible
